@@ -8,8 +8,16 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod calibrate;
+mod config;
 mod demo;
+mod eval;
+mod exp;
+mod merge;
+mod plot;
+mod record;
 mod replay;
+mod report;
+mod reproduce;
 mod sim;
 mod train;
 
@@ -38,6 +46,10 @@ pub(crate) use usage;
 #[derive(Debug, Parser)]
 #[command(name = "space", version, about)]
 struct Cli {
+    /// Read the subcommand's flags from a TOML file (keys = long flag names;
+    /// a `[subcommand]` table or top-level keys); command-line flags win.
+    #[arg(long, global = true, value_name = "FILE.toml")]
+    config: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -45,22 +57,49 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Calibrate an adapter on a compliant linear arm and compare the executors.
+    #[command(args_override_self = true)]
     Demo(demo::DemoArgs),
+    /// Record scripted-expert demonstrations of a task to MCAP.
+    #[command(args_override_self = true)]
+    Record(record::RecordArgs),
     /// Calibrate the Action Adapter on a simulated robot; saves adapter.json.
+    #[command(args_override_self = true)]
     Calibrate(calibrate::CalibrateArgs),
     /// Replay tracking test: recorded commands vs state deltas through the adapter.
+    #[command(args_override_self = true)]
     Replay(replay::ReplayArgs),
     /// Train a behaviour-cloning policy from MCAP datasets.
+    #[command(args_override_self = true)]
     Train(train::TrainArgs),
+    /// Evaluate a trained policy on a simulated robot with an executor.
+    #[command(args_override_self = true)]
+    Eval(eval::EvalArgs),
+    /// Run every experiment of the paper in simulation; writes report.md.
+    #[command(args_override_self = true)]
+    Reproduce(reproduce::ReproduceArgs),
+    /// Combine the output folders of sharded record / eval / reproduce runs.
+    #[command(args_override_self = true)]
+    Merge(merge::MergeArgs),
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let args = match config::expand(std::env::args_os().collect()) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    let cli = Cli::parse_from(args);
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
+        Command::Record(args) => record::run(&args),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Train(args) => train::run(&args),
+        Command::Eval(args) => eval::run(&args),
+        Command::Reproduce(args) => reproduce::run(&args),
+        Command::Merge(args) => merge::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

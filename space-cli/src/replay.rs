@@ -46,12 +46,12 @@ pub(crate) struct ReplayArgs {
     json: bool,
 }
 
-#[derive(Debug, Serialize)]
-struct EpisodeResult {
-    episode_id: u64,
-    steps: usize,
-    commands: ReplayError,
-    deltas_adapter: ReplayError,
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub(crate) struct EpisodeResult {
+    pub(crate) episode_id: u64,
+    pub(crate) steps: usize,
+    pub(crate) commands: ReplayError,
+    pub(crate) deltas_adapter: ReplayError,
 }
 
 #[derive(Debug, Serialize)]
@@ -83,6 +83,86 @@ fn parse_from(from: &str) -> Result<(Robot, HardwareUnit)> {
     Ok((robot, unit))
 }
 
+/// Record `n` teleoperated waypoint episodes on `robot` / `unit`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn record_teleop_episodes(
+    robot: Robot,
+    unit: &HardwareUnit,
+    plant: space_sim::robots::PlantKind,
+    n: usize,
+    waypoints: usize,
+    seed: u64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    progress: &dyn Fn(),
+) -> Result<Vec<Episode>> {
+    let src_spec = ArmSpec {
+        unit: Some(unit.clone()),
+        seed: seed.wrapping_add(1),
+        plant,
+        ..Default::default()
+    };
+    let mut eps = Vec::new();
+    with_arm!(robot, &src_spec, |arm, home| {
+        for i in 0..n {
+            arm.reset(&home)?;
+            let wps = replay::random_waypoints(waypoints, 0.1, rng);
+            let meta = EpisodeMeta {
+                episode_id: i as u64,
+                robot: format!("{robot:?}").to_lowercase(),
+                hardware_unit: unit.name.clone(),
+                controller: space_sim::controller::Controller::info(arm.controller()),
+                task: "teleop-waypoints".into(),
+                seed,
+                ..Default::default()
+            };
+            eps.push(replay::record_teleop(
+                &mut arm,
+                &wps,
+                &TeleopParams::default(),
+                meta,
+            )?);
+            progress();
+        }
+    });
+    Ok(eps)
+}
+
+/// Calibrate `robot` (`spec`) with `calib`, then replay every episode by its
+/// commands and by its state deltas through the adapter.
+pub(crate) fn replay_on(
+    robot: Robot,
+    spec: &ArmSpec,
+    episodes: &[Episode],
+    calib: &CalibParams,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    progress: &dyn Fn(),
+) -> Result<(Vec<EpisodeResult>, space_core::ActionAdapter)> {
+    Ok(with_arm!(robot, spec, |arm, home| {
+        let (mut adapter, _) =
+            replay::calibrate(&mut arm, calib, &AdapterParams::default(), rng, |a, _| {
+                a.reset(&home).map_err(|e| space_core::Error::ArmFault {
+                    reason: e.to_string(),
+                })
+            })?;
+        progress();
+        let mut out = Vec::new();
+        for ep in episodes {
+            arm.reset(&home)?;
+            let commands = replay::replay_commands(&mut arm, ep)?;
+            arm.reset(&home)?;
+            let deltas_adapter = replay::replay_deltas(&mut arm, ep, &mut adapter)?;
+            out.push(EpisodeResult {
+                episode_id: ep.meta.episode_id,
+                steps: ep.steps.len(),
+                commands,
+                deltas_adapter,
+            });
+            progress();
+        }
+        (out, adapter)
+    }))
+}
+
 pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
     if args.dataset.is_none() && args.episodes == 0 {
@@ -95,36 +175,17 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
         Some(path) => read_episodes(path)?,
         None => {
             let (src_robot, src_unit) = parse_from(&args.from)?;
-            let src_spec = ArmSpec {
-                unit: Some(src_unit.clone()),
-                seed: args.seed.wrapping_add(1),
-                plant: spec.plant,
-                ..Default::default()
-            };
             let pb = spinner(args.episodes as u64, "recording");
-            let mut eps = Vec::new();
-            with_arm!(src_robot, &src_spec, |arm, home| {
-                for i in 0..args.episodes {
-                    arm.reset(&home)?;
-                    let wps = replay::random_waypoints(args.waypoints, 0.1, &mut rng);
-                    let meta = EpisodeMeta {
-                        episode_id: i as u64,
-                        robot: args.from.split(':').next().unwrap_or("").into(),
-                        hardware_unit: src_unit.name.clone(),
-                        controller: space_sim::controller::Controller::info(arm.controller()),
-                        task: "teleop-waypoints".into(),
-                        seed: args.seed,
-                        ..Default::default()
-                    };
-                    eps.push(replay::record_teleop(
-                        &mut arm,
-                        &wps,
-                        &TeleopParams::default(),
-                        meta,
-                    )?);
-                    pb.inc(1);
-                }
-            });
+            let eps = record_teleop_episodes(
+                src_robot,
+                &src_unit,
+                spec.plant,
+                args.episodes,
+                args.waypoints,
+                args.seed,
+                &mut rng,
+                &|| pb.inc(1),
+            )?;
             pb.finish_and_clear();
             write_episodes(args.out.join("recorded.mcap"), &eps)?;
             eps
@@ -134,36 +195,15 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
         usage!("the dataset holds no episodes");
     }
     let pb = spinner(episodes.len() as u64 + 1, "replaying");
-    let results = with_arm!(robot, &spec, |arm, home| {
-        let (mut adapter, _) = replay::calibrate(
-            &mut arm,
-            &CalibParams::default(),
-            &AdapterParams::default(),
-            &mut rng,
-            |a, _| {
-                a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                    reason: e.to_string(),
-                })
-            },
-        )?;
-        adapter.save(&args.out.join("adapter.json"))?;
-        pb.inc(1);
-        let mut out = Vec::new();
-        for ep in &episodes {
-            arm.reset(&home)?;
-            let commands = replay::replay_commands(&mut arm, ep)?;
-            arm.reset(&home)?;
-            let deltas_adapter = replay::replay_deltas(&mut arm, ep, &mut adapter)?;
-            out.push(EpisodeResult {
-                episode_id: ep.meta.episode_id,
-                steps: ep.steps.len(),
-                commands,
-                deltas_adapter,
-            });
-            pb.inc(1);
-        }
-        out
-    });
+    let (results, adapter) = replay_on(
+        robot,
+        &spec,
+        &episodes,
+        &CalibParams::default(),
+        &mut rng,
+        &|| pb.inc(1),
+    )?;
+    adapter.save(&args.out.join("adapter.json"))?;
     pb.finish_and_clear();
     let n = results.len() as f64;
     let report = ReplayResults {

@@ -36,7 +36,7 @@ pub(crate) struct RobotArgs {
 }
 
 /// The two simulated robot models.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub(crate) enum Robot {
     Fr3,

@@ -14,20 +14,29 @@ use std::path::PathBuf;
 /// Options of `space train`.
 #[derive(Debug, Args, Serialize)]
 pub(crate) struct TrainArgs {
-    /// A training source: `PATH[:TARGET][:mask]` with TARGET `delta` (default)
-    /// or `command`, and `mask` to zero its absolute TCP pose (proprio
-    /// masking). Repeat for co-training; sources are balanced per batch.
-    #[arg(long = "source", required = true)]
+    /// A training source: `PATH[:TARGET][:mask]` with PATH an MCAP file or a
+    /// folder holding episodes.mcap, TARGET `delta` (default) or `command`,
+    /// and `mask` to zero its absolute TCP pose (proprio masking). Repeat for
+    /// co-training; sources are balanced per batch.
+    #[arg(long = "source", default_value = "datasets-sample/fr3-pnp-box")]
     sources: Vec<String>,
     /// Epochs.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 100)]
     epochs: usize,
+    /// Optimiser steps per epoch (0 = one pass over the training samples),
+    /// so the training budget does not grow with the dataset.
+    #[arg(long, default_value_t = 32)]
+    steps_per_epoch: usize,
     /// Batch size.
     #[arg(long, default_value_t = 256)]
     batch: usize,
     /// Training seed (initialisation, shuffling, split).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Floor of the observation standard deviation used for normalisation
+    /// (SI units of each feature).
+    #[arg(long, default_value_t = TrainConfig::default().obs_std_floor)]
+    obs_std_floor: f64,
     /// Worker threads (results are bit-identical for a given count).
     #[arg(long, default_value_t = 1)]
     threads: usize,
@@ -52,7 +61,13 @@ fn parse_source(spec: &str) -> Result<Source> {
             other => usage!("--source {spec}: unknown option `{other}` (use delta, command, mask)"),
         }
     }
-    let episodes = read_episodes(path)?;
+    let file = crate::record::dataset_path(std::path::Path::new(path));
+    if !file.exists() {
+        usage!(
+            "--source {path}: no such dataset (record one with `space record`, or run from the repository root for datasets-sample/)"
+        );
+    }
+    let episodes = read_episodes(&file)?;
     if episodes.is_empty() {
         usage!("--source {path}: the file holds no episodes");
     }
@@ -75,6 +90,8 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
         batch_size: args.batch,
         seed: args.seed,
         threads: args.threads,
+        obs_std_floor: args.obs_std_floor,
+        steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         ..Default::default()
     };
     std::fs::create_dir_all(&args.out)

@@ -9,7 +9,7 @@ pub mod interfaces;
 pub mod linear_arm;
 pub mod pose;
 pub mod relabel;
-mod util;
+pub mod util;
 
 pub use adapter::{
     ActionAdapter, AdapterParams, CalibrationFit, LeastSquares, UpdateRule, ValidAdapterParams,

@@ -1,4 +1,4 @@
-//! Small shared helpers.
+//! Small shared helpers: crash-safe file writes.
 
 use crate::{Error, Result};
 use std::io::Write;
@@ -16,7 +16,7 @@ pub(crate) fn temp_sibling(path: &Path) -> PathBuf {
 /// Write `bytes` to `path` atomically: a temp file in the same directory,
 /// fsync, then rename over the target. A crash leaves the old file or the new
 /// one, never a torn one.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = temp_sibling(path);
     let io = |source| Error::Io {
         path: path.to_path_buf(),

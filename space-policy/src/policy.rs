@@ -116,6 +116,9 @@ pub struct SourceInfo {
     pub val_samples: usize,
     /// Ids of the validation episodes.
     pub val_episode_ids: Vec<u64>,
+    /// The tasks its episodes name (sorted, unique).
+    #[serde(default)]
+    pub tasks: Vec<String>,
 }
 
 /// A trained MLP chunking policy.

@@ -77,8 +77,14 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Threads for the data-parallel shards of a batch. Default 1.
     pub threads: usize,
-    /// Floor of the observation std. Default 1e-2 (a feature that barely
-    /// varies in the data is not blown up at deployment).
+    /// Floor of the observation std, in each feature's SI unit. Default
+    /// 0.05: a feature that barely varies in the demonstrations (the
+    /// expert's near-constant tool orientation, std ≈ 3e-3) is not blown up,
+    /// so a deviation of a few mrad at deployment stays a small input
+    /// change. With 1e-2, a Δp policy on `pnp-box` read 0.01 rad of adapter
+    /// orientation drift as a phase cue, closed the gripper mid-air and
+    /// failed every rollout; with 0.05 it succeeded in 14 of 20 (50 demos,
+    /// 200 epochs, FR3 unit 1).
     pub obs_std_floor: f64,
     /// Floor of the action std, ≤ 1e-4 (SPEC §5: well below the smallest real
     /// delta spread). Default 1e-5.
@@ -107,7 +113,7 @@ impl Default for TrainConfig {
             val_fraction: 0.1,
             seed: 0,
             threads: 1,
-            obs_std_floor: 1e-2,
+            obs_std_floor: 0.05,
             action_std_floor: 1e-5,
             rotation_convention: None,
             policy_target: None,
@@ -459,6 +465,13 @@ impl Trainer {
                 train_samples: tr.n,
                 val_samples: va.n,
                 val_episode_ids: va_eps.iter().map(|e| e.meta.episode_id).collect(),
+                tasks: {
+                    let mut t: Vec<String> =
+                        s.episodes.iter().map(|e| e.meta.task.clone()).collect();
+                    t.sort();
+                    t.dedup();
+                    t
+                },
             });
             train.push(tr);
             val.push(va);

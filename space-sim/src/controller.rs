@@ -54,6 +54,10 @@ pub trait Controller<const N: usize> {
     /// Scale the proportional gains (damping held). 1 = the defaults.
     fn set_kp_scale(&mut self, scale: f64) -> Result<()>;
 
+    /// Scale the damping (derivative) gains, stiffness held. 1 = the
+    /// defaults. Used by the gain-tuning baseline (Kd × {1, 2, 3, 4}).
+    fn set_kd_scale(&mut self, scale: f64) -> Result<()>;
+
     /// Name and gains, as recorded in datasets.
     fn info(&self) -> ControllerInfo;
 }
@@ -236,6 +240,13 @@ impl<const N: usize> Controller<N> for DroidController<N> {
         Ok(())
     }
 
+    fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
+        check_scale(scale)?;
+        self.kqd = SVector::from_column_slice(&self.gains.kqd) * scale;
+        self.kxd = SMatrix::from_diagonal(&Vec6::from_column_slice(&self.gains.kxd)) * scale;
+        Ok(())
+    }
+
     fn info(&self) -> ControllerInfo {
         let mut info = ControllerInfo {
             name: "droid_hybrid_joint_impedance".into(),
@@ -244,10 +255,12 @@ impl<const N: usize> Controller<N> for DroidController<N> {
         let s = self.kp_scale;
         info.gains
             .insert("kq".into(), self.gains.kq.iter().map(|v| v * s).collect());
-        info.gains.insert("kqd".into(), self.gains.kqd.clone());
+        info.gains
+            .insert("kqd".into(), self.kqd.iter().copied().collect());
         info.gains
             .insert("kx".into(), self.gains.kx.iter().map(|v| v * s).collect());
-        info.gains.insert("kxd".into(), self.gains.kxd.to_vec());
+        info.gains
+            .insert("kxd".into(), self.kxd.diagonal().iter().copied().collect());
         info
     }
 }
@@ -391,6 +404,21 @@ impl<const N: usize> Controller<N> for OscController<N> {
             self.gains.kp_ori[1],
             self.gains.kp_ori[2],
         ) * scale;
+        Ok(())
+    }
+
+    fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
+        check_scale(scale)?;
+        let g = &self.gains;
+        let kp0 = Vec6::new(
+            g.kp_pos[0],
+            g.kp_pos[1],
+            g.kp_pos[2],
+            g.kp_ori[0],
+            g.kp_ori[1],
+            g.kp_ori[2],
+        );
+        self.kd = kp0.map(|k| 2.0 * k.sqrt() * g.damping_ratio * scale);
         Ok(())
     }
 
@@ -580,6 +608,12 @@ impl<const N: usize> Controller<N> for Ur5Controller<N> {
         Ok(())
     }
 
+    fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
+        check_scale(scale)?;
+        self.kd = SVector::from_column_slice(&self.gains.kd) * scale;
+        Ok(())
+    }
+
     fn info(&self) -> ControllerInfo {
         let mut info = ControllerInfo {
             name: "ur5_qp_diffik_joint_pd".into(),
@@ -587,7 +621,8 @@ impl<const N: usize> Controller<N> for Ur5Controller<N> {
         };
         info.gains
             .insert("kp".into(), self.kp.iter().copied().collect());
-        info.gains.insert("kd".into(), self.gains.kd.clone());
+        info.gains
+            .insert("kd".into(), self.kd.iter().copied().collect());
         info.gains
             .insert("ik_rate_hz".into(), vec![self.gains.ik_rate_hz]);
         info.gains
@@ -681,6 +716,9 @@ impl<const N: usize> Controller<N> for AnyController<N> {
     }
     fn set_kp_scale(&mut self, scale: f64) -> Result<()> {
         self.inner().set_kp_scale(scale)
+    }
+    fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
+        self.inner().set_kd_scale(scale)
     }
     fn info(&self) -> ControllerInfo {
         match self {

@@ -105,6 +105,8 @@ pub struct ArmSpec {
     pub control_rate_hz: f64,
     /// Proportional-gain scale (damping held). Default 1.
     pub kp_scale: f64,
+    /// Damping-gain scale (stiffness held). Default 1.
+    pub kd_scale: f64,
     /// Payload at the TCP. Default none.
     pub payload: Option<Payload>,
     /// Sensor-noise seed. Default 0.
@@ -122,6 +124,7 @@ impl Default for ArmSpec {
             unit: None,
             control_rate_hz: 15.0,
             kp_scale: 1.0,
+            kd_scale: 1.0,
             payload: None,
             seed: 0,
             dt: 0.001,
@@ -163,6 +166,7 @@ fn build<const N: usize>(
     let mut controller =
         AnyController::new(spec.controller.unwrap_or(default_controller), &nominal)?;
     controller.set_kp_scale(spec.kp_scale)?;
+    controller.set_kd_scale(spec.kd_scale)?;
     let config = SimArmConfig {
         control_rate_hz: spec.control_rate_hz,
         seed: spec.seed,

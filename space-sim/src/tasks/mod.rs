@@ -59,6 +59,7 @@ mod obs;
 mod pnp_bowl;
 mod pnp_box;
 pub mod record;
+pub mod rollout;
 mod scene;
 mod stack;
 mod sweep;

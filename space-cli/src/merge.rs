@@ -1,0 +1,172 @@
+//! `space merge`: combine the output folders of sharded `record`, `eval` or
+//! `reproduce` runs (`--shard i/n`) into one.
+
+use crate::eval::{EvalResults, EvalSummary};
+use crate::exp::{merge_outcomes, Shard};
+use crate::reproduce::{ReproduceResults, EXPERIMENTS};
+use crate::usage;
+use anyhow::{Context, Result};
+use clap::Args;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Options of `space merge`.
+#[derive(Debug, Args, Serialize)]
+pub(crate) struct MergeArgs {
+    /// The shards' output folders (all from `record`, all from `eval`, or all from `reproduce`).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output folder of the merged result.
+    #[arg(long, default_value = "out/merged")]
+    out: PathBuf,
+    /// Print the merged results as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+enum Kind {
+    Record,
+    Eval,
+    Reproduce,
+}
+
+fn kind_of(dir: &Path) -> Result<Kind> {
+    let results = dir.join("results.json");
+    if dir.join("episodes.mcap").exists() {
+        return Ok(Kind::Record);
+    }
+    let text = std::fs::read_to_string(&results).with_context(|| {
+        format!(
+            "{} holds neither episodes.mcap nor results.json: is it a shard's output folder?",
+            dir.display()
+        )
+    })?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not valid JSON", results.display()))?;
+    if v.get("experiments").is_some() {
+        Ok(Kind::Reproduce)
+    } else if v.get("eval").is_some() {
+        Ok(Kind::Eval)
+    } else {
+        anyhow::bail!(
+            "{} is not the results of record, eval or reproduce",
+            results.display()
+        )
+    }
+}
+
+fn read<T: serde::de::DeserializeOwned>(dir: &Path) -> Result<T> {
+    let p = dir.join("results.json");
+    let text =
+        std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("cannot parse {}", p.display()))
+}
+
+pub(crate) fn run(args: &MergeArgs) -> Result<()> {
+    let kinds = args
+        .inputs
+        .iter()
+        .map(|d| kind_of(d))
+        .collect::<Result<Vec<_>>>()?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    match kinds[0] {
+        Kind::Record => {
+            if !kinds.iter().all(|k| matches!(k, Kind::Record)) {
+                usage!("merge shards of one kind: these folders mix record output with others");
+            }
+            let mut all = Vec::new();
+            for d in &args.inputs {
+                all.extend(space_core::dataset::read_episodes(d.join("episodes.mcap"))?);
+            }
+            all.sort_by_key(|e| e.meta.episode_id);
+            if let Some(w) = all
+                .windows(2)
+                .find(|w| w[0].meta.episode_id == w[1].meta.episode_id)
+            {
+                anyhow::bail!(
+                    "episode id {} appears twice: a shard was given twice, or the shards come from different runs",
+                    w[0].meta.episode_id
+                );
+            }
+            let file = args.out.join("episodes.mcap");
+            space_core::dataset::write_episodes(&file, &all)?;
+            let summary = serde_json::json!({
+                "merged_from": args.inputs,
+                "episodes": all.len(),
+                "steps": all.iter().map(|e| e.len()).sum::<usize>(),
+            });
+            let text = serde_json::to_string_pretty(&summary)?;
+            space_core::util::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
+            if args.json {
+                println!("{text}");
+            } else {
+                println!("Merged {} episodes into {}", all.len(), file.display());
+            }
+        }
+        Kind::Eval => {
+            if !kinds.iter().all(|k| matches!(k, Kind::Eval)) {
+                usage!("merge shards of one kind: these folders mix eval output with others");
+            }
+            let parts: Vec<EvalResults> =
+                args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
+            let args_json = parts[0].args.clone();
+            let merged = merge_outcomes(parts.into_iter().map(|p| p.eval).collect())?;
+            let results = EvalResults {
+                args: args_json,
+                shard: Shard::default(),
+                summary: EvalSummary::of(&merged),
+                eval: merged,
+            };
+            crate::eval::write_results(&args.out, &results, args.json)?;
+        }
+        Kind::Reproduce => {
+            if !kinds.iter().all(|k| matches!(k, Kind::Reproduce)) {
+                usage!("merge shards of one kind: these folders mix reproduce output with others");
+            }
+            let parts: Vec<ReproduceResults> =
+                args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
+            let preset = serde_json::to_string(&parts[0].preset)?;
+            let mut experiments = Vec::new();
+            let mut wall = 0.0f64;
+            for (p, dir) in parts.iter().zip(&args.inputs) {
+                if serde_json::to_string(&p.preset)? != preset || p.seed != parts[0].seed {
+                    anyhow::bail!(
+                        "the shards ran different presets or seeds; merge shards of one run"
+                    );
+                }
+                wall = wall.max(p.wall_s);
+                for e in &p.experiments {
+                    if experiments
+                        .iter()
+                        .any(|x: &crate::reproduce::Experiment| x.id == e.id)
+                    {
+                        anyhow::bail!("experiment {} appears in two shards", e.id);
+                    }
+                    for plot in &e.plots {
+                        let to = args.out.join(plot);
+                        if let Some(parent) = to.parent() {
+                            std::fs::create_dir_all(parent)?;
+                        }
+                        std::fs::copy(dir.join(plot), &to)
+                            .with_context(|| format!("cannot copy {}", dir.join(plot).display()))?;
+                    }
+                    experiments.push(e.clone());
+                }
+            }
+            experiments.sort_by_key(|e| EXPERIMENTS.iter().position(|x| *x == e.id));
+            let first = &parts[0];
+            let results = ReproduceResults {
+                preset: first.preset.clone(),
+                seed: first.seed,
+                shard: Shard::default(),
+                machine: first.machine.clone(),
+                date: first.date.clone(),
+                wall_s: wall,
+                experiments,
+            };
+            crate::reproduce::finish(&args.out, &results, args.json)?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,90 @@
+//! `report.md` from the results of `reproduce`.
+
+use crate::reproduce::ReproduceResults;
+use std::fmt::Write;
+
+/// The report: a summary of the verdicts, then one section per experiment
+/// with its protocol, its table (paper beside simulation), its claims with
+/// the rule each verdict follows, and its plots.
+pub(crate) fn markdown(r: &ReproduceResults) -> String {
+    let mut s = String::new();
+    let claims: Vec<_> = r.experiments.iter().flat_map(|e| &e.claims).collect();
+    let ok = claims.iter().filter(|c| c.reproduced).count();
+    let _ = writeln!(s, "# SPACE in simulation: reproduction report\n");
+    let _ = writeln!(
+        s,
+        "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), {} epochs × {} steps of 256), \
+         seed {}, {} on {}; wall time {:.0} s{}.\n",
+        r.preset.name,
+        r.preset.rollouts,
+        r.preset.ablation_rollouts,
+        r.preset.seeds,
+        r.preset.epochs,
+        r.preset.steps_per_epoch,
+        r.seed,
+        r.date,
+        r.machine,
+        r.wall_s,
+        if r.shard.count > 1 {
+            format!(" (shard {}/{})", r.shard.index, r.shard.count)
+        } else {
+            String::new()
+        }
+    );
+    let _ = writeln!(
+        s,
+        "**{ok} of {} claims reproduced.** Success rates are pooled over training seeds with \
+         Wilson 95 % intervals in brackets; every method in a row meets the same evaluation \
+         layouts and rollout seeds. The physics, controllers and training settings are fixed \
+         once for all experiments; a claim that does not reproduce is reported as such.\n",
+        claims.len()
+    );
+    let _ = writeln!(s, "| experiment | claim | rule | measured | verdict |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for e in &r.experiments {
+        for c in &e.claims {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                e.id,
+                c.claim,
+                c.rule,
+                c.measured,
+                if c.reproduced {
+                    "reproduced"
+                } else {
+                    "**not reproduced**"
+                }
+            );
+        }
+    }
+    for e in &r.experiments {
+        let _ = writeln!(s, "\n## {} (`{}`)\n", e.title, e.id);
+        let _ = writeln!(s, "{}\n", e.protocol);
+        let _ = writeln!(s, "| condition | paper | simulation |");
+        let _ = writeln!(s, "|---|---|---|");
+        for row in &e.rows {
+            let _ = writeln!(s, "| {} | {} | {} |", row.condition, row.paper, row.sim);
+        }
+        let _ = writeln!(s);
+        for c in &e.claims {
+            let _ = writeln!(
+                s,
+                "- {}: **{}** — {} (rule: {}).",
+                c.claim,
+                if c.reproduced {
+                    "reproduced"
+                } else {
+                    "not reproduced"
+                },
+                c.measured,
+                c.rule
+            );
+        }
+        for p in &e.plots {
+            let _ = writeln!(s, "\n![{}]({p})", e.title);
+        }
+        let _ = writeln!(s, "\n_{:.0} s._", e.wall_s);
+    }
+    s
+}

@@ -1,0 +1,259 @@
+//! `space record → train → eval → merge` end to end on the simulated FR3,
+//! sharding, `--config` files, determinism across thread counts, and the
+//! one-line usage errors (exit code 2) of the new subcommands.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn space() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_space"))
+}
+
+fn ok(out: Output) -> Output {
+    assert!(
+        out.status.success(),
+        "status {:?}\nstdout: {}\nstderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn record(dir: &Path, episodes: &str, extra: &[&str]) {
+    ok(space()
+        .args([
+            "record",
+            "--task",
+            "pnp-box",
+            "--episodes",
+            episodes,
+            "--threads",
+            "2",
+        ])
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap());
+}
+
+fn train(data: &Path, out: &Path, extra: &[&str]) {
+    ok(space()
+        .args([
+            "train",
+            "--epochs",
+            "2",
+            "--steps-per-epoch",
+            "3",
+            "--batch",
+            "64",
+            "--source",
+        ])
+        .arg(data)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap());
+}
+
+fn eval(model: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    ok(space()
+        .args([
+            "eval",
+            "--rollouts",
+            "3",
+            "--calib-trajectories",
+            "2",
+            "--calib-steps",
+            "30",
+            "--model",
+        ])
+        .arg(model)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap());
+    json(&out.join("results.json"))
+}
+
+#[test]
+fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    record(&d.join("rec"), "3", &["--compression", "zstd"]);
+    let rec = json(&d.join("rec/results.json"));
+    assert_eq!(rec["stats"]["kept"], 3);
+    let eps = space_core::dataset::read_episodes(d.join("rec/episodes.mcap")).unwrap();
+    assert_eq!(eps.len(), 3);
+    assert!(eps
+        .iter()
+        .all(|e| e.meta.success == Some(true) && e.meta.task == "pnp-box"));
+
+    train(&d.join("rec"), &d.join("train"), &[]);
+    let model = d.join("train/model");
+    let a = eval(&model, &d.join("e1"), &["--threads", "1"]);
+    let b = eval(&model, &d.join("e2"), &["--threads", "2"]);
+    // The task comes from the checkpoint, the executor from its target.
+    assert_eq!(a["summary"]["task"], "pnp-box");
+    assert_eq!(a["summary"]["executor"], "adapter");
+    assert_eq!(a["summary"]["success"]["trials"], 3);
+    assert_eq!(a["eval"]["outcomes"].as_array().unwrap().len(), 3);
+    // Same seed, same outcomes, whatever the thread count.
+    assert_eq!(a["eval"]["outcomes"], b["eval"]["outcomes"]);
+    assert_eq!(a["eval"]["calibration"], b["eval"]["calibration"]);
+    let w = a["eval"]["calibration"]["w0_diag"][0].as_f64().unwrap();
+    assert!(
+        w > 1.2,
+        "the adapter amplifies the FR3's under-reach: W0[0][0] = {w}"
+    );
+
+    // Sharded: two halves merge into the unsharded result.
+    eval(&model, &d.join("s0"), &["--shard", "0/2"]);
+    eval(&model, &d.join("s1"), &["--shard", "1/2"]);
+    ok(space()
+        .arg("merge")
+        .arg(d.join("s0"))
+        .arg(d.join("s1"))
+        .arg("--out")
+        .arg(d.join("merged"))
+        .output()
+        .unwrap());
+    let m = json(&d.join("merged/results.json"));
+    assert_eq!(m["eval"]["outcomes"], a["eval"]["outcomes"]);
+    assert_eq!(m["summary"]["success"], a["summary"]["success"]);
+    // A shard given twice is refused.
+    let out = space()
+        .arg("merge")
+        .arg(d.join("s0"))
+        .arg(d.join("s0"))
+        .arg("--out")
+        .arg(d.join("bad"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+
+    // A Δp policy cannot run as a command policy.
+    let out = space()
+        .args(["eval", "--executor", "command", "--model"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("needs a command policy"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}
+
+#[test]
+fn record_shards_merge_into_one_dataset_and_config_files_set_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cfg = d.join("run.toml");
+    std::fs::write(
+        &cfg,
+        "[record]\ntask = \"pnp-box\"\nepisodes = 4\nthreads = 2\n",
+    )
+    .unwrap();
+    for i in 0..2 {
+        ok(space()
+            .args(["record", "--config"])
+            .arg(&cfg)
+            .args(["--shard", &format!("{i}/2"), "--out"])
+            .arg(d.join(format!("r{i}")))
+            .output()
+            .unwrap());
+    }
+    let r0 = json(&d.join("r0/results.json"));
+    assert_eq!(
+        r0["config"]["episodes"], 2,
+        "the config set --episodes 4, the shard half"
+    );
+    ok(space()
+        .arg("merge")
+        .arg(d.join("r1"))
+        .arg(d.join("r0"))
+        .arg("--out")
+        .arg(d.join("all"))
+        .output()
+        .unwrap());
+    let eps = space_core::dataset::read_episodes(d.join("all/episodes.mcap")).unwrap();
+    let ids: Vec<u64> = eps.iter().map(|e| e.meta.episode_id).collect();
+    assert_eq!(ids, [0, 1, 2, 3]);
+    let seeds: std::collections::BTreeSet<u64> = eps.iter().map(|e| e.meta.seed).collect();
+    assert_eq!(seeds.len(), 4, "the shards draw disjoint seeds");
+}
+
+#[test]
+fn train_with_no_flags_uses_the_sample_dataset() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = tempfile::tempdir().unwrap();
+    // Only the budget is shrunk: the source is the default datasets-sample/fr3-pnp-box.
+    ok(space()
+        .current_dir(&root)
+        .args(["train", "--epochs", "1", "--steps-per-epoch", "2", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap());
+    let r = json(&dir.path().join("results.json"));
+    assert_eq!(r["history"]["epochs"].as_array().unwrap().len(), 1);
+    assert!(dir.path().join("model/model.json").exists());
+}
+
+#[test]
+fn nonsense_flags_are_one_line_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nothing");
+    let cases: Vec<Vec<String>> = vec![
+        vec!["record".into(), "--task".into(), "juggle".into()],
+        vec!["record".into(), "--episodes".into(), "0".into()],
+        vec![
+            "record".into(),
+            "--robot".into(),
+            "hand".into(),
+            "--unit".into(),
+            "fr3-unit-2".into(),
+        ],
+        vec!["record".into(), "--shard".into(), "2/2".into()],
+        vec!["record".into(), "--layouts".into(), "sideways".into()],
+        vec!["record".into(), "--compression".into(), "rar".into()],
+        vec![
+            "eval".into(),
+            "--model".into(),
+            missing.display().to_string(),
+        ],
+        vec![
+            "train".into(),
+            "--source".into(),
+            missing.display().to_string(),
+        ],
+        vec!["reproduce".into(), "--only".into(), "everything".into()],
+        vec!["reproduce".into(), "--quick".into(), "--full".into()],
+        vec!["reproduce".into(), "--shard".into(), "1/0".into()],
+        vec![
+            "train".into(),
+            "--config".into(),
+            missing.display().to_string(),
+        ],
+    ];
+    for args in cases {
+        let out = space().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.code() == Some(2)
+                || (args.contains(&"--config".to_string()) && out.status.code() == Some(1)),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+        assert!(!err.trim().is_empty(), "{args:?}");
+        if !args.contains(&"--full".to_string()) {
+            assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        }
+    }
+}

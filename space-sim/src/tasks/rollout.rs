@@ -1,0 +1,278 @@
+//! Policy rollouts on a task: any [`Policy`] over [`TaskObs`], driven by a
+//! `space-core` [`Executor`] (command, Δp + adapter, Δp raw, delta
+//! accumulation), judged by the task's success predicate.
+//!
+//! A rollout resets the environment to a layout, resets the executor (and
+//! with it the adapter to its calibrated `W0, b0`, unless the rollout is
+//! *continuous*), then ticks until success or the time limit. A fault of the
+//! arm or the policy ends the rollout with [`RolloutEnd::Fault`] and its
+//! reason instead of aborting a sweep; a non-finite adapter state is
+//! reported the same way.
+
+use serde::{Deserialize, Serialize};
+use space_core::exec::Executor;
+use space_core::Policy;
+
+use super::{Embodiment, Layout, TaskEnv, TaskObs};
+use crate::Result;
+
+/// How a rollout ended.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutEnd {
+    /// The task succeeded (at [`RolloutOutcome::completion_time_s`]).
+    Success,
+    /// The time limit passed without success.
+    TimeLimit,
+    /// The arm, the policy or the adapter failed; the rollout stopped.
+    Fault {
+        /// What failed.
+        reason: String,
+    },
+}
+
+/// What a rollout achieved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RolloutOutcome {
+    /// Evaluation layout index, if the layout was one.
+    pub layout: Option<usize>,
+    /// The rollout seed (layout jitter, sensor noise).
+    pub seed: u64,
+    /// Whether the task succeeded.
+    pub success: bool,
+    /// Time of the first success, s.
+    pub completion_time_s: Option<f64>,
+    /// Ticks run.
+    pub ticks: u64,
+    /// How it ended.
+    pub end: RolloutEnd,
+    /// Adapter bias `b` after every tick (base frame, m and rad; empty
+    /// unless tracing was asked for and the executor has an adapter).
+    pub bias_trace: Vec<[f64; 6]>,
+    /// Gripper target after every tick, [0, 1] (empty unless tracing).
+    pub gripper_trace: Vec<f64>,
+}
+
+/// Rollout options.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RolloutOptions {
+    /// Keep the adapter's learned state from the previous rollout (the
+    /// "online continuous" ablation) instead of resetting it to `W0, b0`.
+    /// Default false.
+    pub continuous: bool,
+    /// Record the adapter bias and gripper target per tick. Default false.
+    pub trace: bool,
+}
+
+/// Roll `policy` out on `env` from `layout` through `exec` (see the module
+/// docs). Errors only when the environment cannot be reset; faults during
+/// the rollout end it with [`RolloutEnd::Fault`].
+pub fn rollout<E, P>(
+    env: &mut TaskEnv<E>,
+    exec: &mut Executor,
+    policy: &mut P,
+    layout: Layout,
+    options: RolloutOptions,
+) -> Result<RolloutOutcome>
+where
+    E: Embodiment,
+    P: Policy<TaskObs>,
+{
+    let index = layout.eval_index;
+    let seed = layout.seed;
+    env.reset(layout)?;
+    if options.continuous {
+        exec.reset_keep_adapter();
+    } else {
+        exec.reset();
+    }
+    let mut bias_trace = Vec::new();
+    let mut gripper_trace = Vec::new();
+    let mut end = RolloutEnd::TimeLimit;
+    while !env.done() {
+        match exec.tick(env, policy) {
+            Ok(report) => {
+                if options.trace {
+                    if let Some(a) = exec.adapter() {
+                        let b = a.b();
+                        bias_trace.push([b[0], b[1], b[2], b[3], b[4], b[5]]);
+                    }
+                    gripper_trace.push(report.gripper);
+                }
+                if let Some(a) = exec.adapter() {
+                    if !(a.w().iter().all(|v| v.is_finite()) && a.b().iter().all(|v| v.is_finite()))
+                    {
+                        end = RolloutEnd::Fault {
+                            reason: "the adapter state became non-finite".into(),
+                        };
+                        break;
+                    }
+                }
+            }
+            Err(e) => {
+                end = RolloutEnd::Fault {
+                    reason: e.to_string(),
+                };
+                break;
+            }
+        }
+    }
+    let success = env.success();
+    if success {
+        end = RolloutEnd::Success;
+    }
+    Ok(RolloutOutcome {
+        layout: index,
+        seed,
+        success,
+        completion_time_s: env.completion_time_s(),
+        ticks: env.ticks(),
+        end,
+        bias_trace,
+        gripper_trace,
+    })
+}
+
+/// Rollouts `range` of an evaluation: rollout `i` runs at evaluation layout
+/// `i mod 10`, jittered with seed `seed + i`, so every method in a row meets
+/// the same layouts and seeds.
+pub fn evaluate<E, P>(
+    env: &mut TaskEnv<E>,
+    exec: &mut Executor,
+    policy: &mut P,
+    range: std::ops::Range<usize>,
+    seed: u64,
+    options: RolloutOptions,
+) -> Result<Vec<RolloutOutcome>>
+where
+    E: Embodiment,
+    P: Policy<TaskObs>,
+{
+    range
+        .map(|i| {
+            let layout = env.task().eval_layout(i, seed.wrapping_add(i as u64));
+            rollout(env, exec, policy, layout, options)
+        })
+        .collect()
+}
+
+/// A binomial proportion with its Wilson 95 % interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SuccessRate {
+    /// Successes.
+    pub successes: usize,
+    /// Trials.
+    pub trials: usize,
+    /// `successes / trials` (0 for no trials).
+    pub rate: f64,
+    /// Lower end of the Wilson 95 % interval.
+    pub ci_low: f64,
+    /// Upper end of the Wilson 95 % interval.
+    pub ci_high: f64,
+}
+
+impl SuccessRate {
+    /// The rate of `successes` in `trials`, with the Wilson score interval
+    /// at z = 1.96 (well-behaved at 0 % and 100 %, unlike the Wald one).
+    ///
+    /// ```
+    /// let r = space_sim::tasks::rollout::SuccessRate::new(45, 50);
+    /// assert!((r.rate - 0.9).abs() < 1e-12);
+    /// assert!(r.ci_low < 0.9 && r.ci_high > 0.9);
+    /// ```
+    pub fn new(successes: usize, trials: usize) -> Self {
+        if trials == 0 {
+            return Self {
+                successes,
+                trials,
+                rate: 0.0,
+                ci_low: 0.0,
+                ci_high: 1.0,
+            };
+        }
+        let n = trials as f64;
+        let p = successes as f64 / n;
+        let z = 1.96_f64;
+        let z2 = z * z;
+        let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+        let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+        Self {
+            successes,
+            trials,
+            rate: p,
+            ci_low: (centre - half).max(0.0),
+            ci_high: (centre + half).min(1.0),
+        }
+    }
+
+    /// The rate of the successes among `outcomes`.
+    pub fn of(outcomes: &[RolloutOutcome]) -> Self {
+        Self::new(
+            outcomes.iter().filter(|o| o.success).count(),
+            outcomes.len(),
+        )
+    }
+}
+
+/// Median completion time of the successful rollouts, s.
+pub fn median_completion_s(outcomes: &[RolloutOutcome]) -> Option<f64> {
+    let mut t: Vec<f64> = outcomes
+        .iter()
+        .filter_map(|o| o.completion_time_s)
+        .collect();
+    if t.is_empty() {
+        return None;
+    }
+    t.sort_by(f64::total_cmp);
+    let n = t.len();
+    Some(if n % 2 == 1 {
+        t[n / 2]
+    } else {
+        0.5 * (t[n / 2 - 1] + t[n / 2])
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_interval_matches_closed_form() {
+        // 0 of 10: [0, z²/(n+z²)] = [0, 0.2775].
+        let r = SuccessRate::new(0, 10);
+        assert_eq!(r.ci_low, 0.0);
+        assert!((r.ci_high - 3.8416 / 13.8416).abs() < 1e-12);
+        // 10 of 10 mirrors it.
+        let r = SuccessRate::new(10, 10);
+        assert!((r.ci_low - 10.0 / 13.8416).abs() < 1e-12);
+        assert_eq!(r.ci_high, 1.0);
+        // 25 of 50: symmetric about 0.5, half-width 0.13356 (closed form).
+        let r = SuccessRate::new(25, 50);
+        assert!((r.ci_low + r.ci_high - 1.0).abs() < 1e-12);
+        assert!((r.ci_high - 0.5 - 0.133557).abs() < 1e-6);
+    }
+
+    #[test]
+    fn median_of_even_and_odd_counts() {
+        let o = |t: Option<f64>| RolloutOutcome {
+            layout: None,
+            seed: 0,
+            success: t.is_some(),
+            completion_time_s: t,
+            ticks: 0,
+            end: RolloutEnd::TimeLimit,
+            bias_trace: vec![],
+            gripper_trace: vec![],
+        };
+        assert_eq!(median_completion_s(&[o(None)]), None);
+        assert_eq!(
+            median_completion_s(&[o(Some(3.0)), o(Some(1.0)), o(None)]),
+            Some(2.0)
+        );
+        assert_eq!(
+            median_completion_s(&[o(Some(3.0)), o(Some(1.0)), o(Some(2.0))]),
+            Some(2.0)
+        );
+    }
+}
