@@ -13,7 +13,7 @@ use space_core::calib::{CalibParams, CalibPattern};
 use space_core::exec::ExecParams;
 use space_core::{ActionTarget, AdapterParams, Policy};
 use space_sim::robots::PlantKind;
-use space_sim::tasks::rollout::{median_completion_s, SuccessRate};
+use space_sim::tasks::rollout::{mean_tracking_error_mm, median_completion_s, SuccessRate};
 use space_sim::tasks::{TaskConfig, TaskKind, TaskObs};
 use std::path::{Path, PathBuf};
 
@@ -58,6 +58,10 @@ pub(crate) struct EvalArgs {
     /// Seed of the calibration motion.
     #[arg(long, default_value_t = 0)]
     calib_seed: u64,
+    /// Use this saved adapter (adapter.json from `space calibrate`, for the
+    /// same robot, unit and settings) instead of calibrating before the rollouts.
+    #[arg(long)]
+    adapter: Option<PathBuf>,
     /// Keep the adapter across rollouts instead of resetting it (the
     /// "online continuous" ablation; runs sequentially).
     #[arg(long)]
@@ -88,6 +92,9 @@ pub(crate) struct EvalSummary {
     pub(crate) executor: String,
     pub(crate) success: SuccessRate,
     pub(crate) median_completion_s: Option<f64>,
+    /// Mean per-tick distance between target and achieved Δp, mm (Δp executors).
+    #[serde(default)]
+    pub(crate) tracking_error_mm: Option<f64>,
     pub(crate) faults: usize,
 }
 
@@ -106,6 +113,7 @@ impl EvalSummary {
             executor: s.executor.name().into(),
             success: SuccessRate::of(&o.outcomes),
             median_completion_s: median_completion_s(&o.outcomes),
+            tracking_error_mm: mean_tracking_error_mm(&o.outcomes),
             faults: o
                 .outcomes
                 .iter()
@@ -117,7 +125,7 @@ impl EvalSummary {
     pub(crate) fn line(&self) -> String {
         let r = &self.success;
         format!(
-            "{} on {} ({}), {}: {}/{} = {:.0} % [95 % CI {:.0}–{:.0} %], median completion {}{}",
+            "{} on {} ({}), {}: {}/{} = {:.0} % [95 % CI {:.0}–{:.0} %], median completion {}{}{}",
             self.task,
             self.robot,
             self.unit,
@@ -130,6 +138,9 @@ impl EvalSummary {
             self.median_completion_s
                 .map(|t| format!("{t:.1} s"))
                 .unwrap_or_else(|| "-".into()),
+            self.tracking_error_mm
+                .map(|e| format!(", Δp tracking error {e:.2} mm/tick"))
+                .unwrap_or_default(),
             if self.faults > 0 {
                 format!(", {} faulted", self.faults)
             } else {
@@ -240,6 +251,20 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
     {
         usage!("--continuous keeps the adapter across rollouts: use it with --executor adapter or adapter-online");
     }
+    if let Some(p) = &args.adapter {
+        if !matches!(
+            executor,
+            ExecutorKind::Adapter | ExecutorKind::AdapterOffline
+        ) {
+            usage!("--adapter is for --executor adapter or adapter-offline");
+        }
+        if !p.exists() {
+            usage!(
+                "--adapter {}: no such file (write one with `space calibrate`)",
+                p.display()
+            );
+        }
+    }
     if args.rollouts == 0 {
         usage!("--rollouts must be at least 1");
     }
@@ -286,6 +311,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         seed: args.seed,
         continuous: args.continuous,
         trace: args.trace,
+        adapter_file: args.adapter.clone(),
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;

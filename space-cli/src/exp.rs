@@ -264,6 +264,9 @@ pub(crate) struct EvalSetting {
     pub(crate) continuous: bool,
     /// Record adapter-bias traces.
     pub(crate) trace: bool,
+    /// Use this saved adapter (`space calibrate`) instead of calibrating.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) adapter_file: Option<std::path::PathBuf>,
 }
 
 /// What the calibration before an evaluation gave.
@@ -352,6 +355,21 @@ pub(crate) fn prepare(
             setting.arm.clone(),
             None,
         )),
+        ExecutorKind::Adapter | ExecutorKind::AdapterOffline if setting.adapter_file.is_some() => {
+            let path = setting
+                .adapter_file
+                .as_deref()
+                .unwrap_or(std::path::Path::new(""));
+            let saved = ActionAdapter::load(path)
+                .with_context(|| format!("cannot load the adapter {}", path.display()))?;
+            let adapter = ActionAdapter::new(*saved.w0(), *saved.b0(), params.check()?);
+            let summary = CalibSummary {
+                w0_diag: std::array::from_fn(|i| adapter.w0()[(i, i)]),
+                b0: std::array::from_fn(|i| adapter.b0()[i]),
+                ..Default::default()
+            };
+            Ok((Some(adapter), setting.arm.clone(), Some(summary)))
+        }
         ExecutorKind::Adapter | ExecutorKind::AdapterOffline => {
             let mut env = SimEnv::new(setting.robot, &task, &setting.arm)?;
             let (adapter, _) = env.calibrate(&setting.calib, &params, setting.calib_seed)?;

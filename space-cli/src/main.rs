@@ -1,8 +1,12 @@
 //! `space`: record, calibrate, train, evaluate and reproduce SPACE experiments.
 //!
-//! Today it holds `demo`, the end-to-end path that exists: calibration, the
-//! adapter fit and the four executors of Algorithm 1 on `space-core`'s
-//! scripted linear arm, with every rollout written to MCAP.
+//! The subcommands are thin wrappers over the libraries: `record`
+//! (`space_sim::tasks::record`), `calibrate` and `replay`
+//! (`space_sim::replay`), `train` (`space_policy::Trainer`), `eval`
+//! (`space_sim::tasks::rollout` through `space_core::exec::Executor`),
+//! `reproduce` (every experiment of the paper, cached and resumable) and
+//! `merge` (sharded runs); `demo` shows the executors on `space-core`'s
+//! scripted linear arm.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -40,6 +40,10 @@ pub(crate) struct ReproduceArgs {
     /// 3 training seeds, the paper's demo counts.
     #[arg(long)]
     full: bool,
+    /// A tiny preset for tests of the machinery (a few demos and rollouts);
+    /// its numbers mean nothing.
+    #[arg(long, hide = true, conflicts_with_all = ["full", "quick"])]
+    smoke: bool,
     /// Run only these experiments (ids: replay, calib-traj, cotrain,
     /// zero-shot, hand, unit, many-units, rate, payload, kp, raw, ablation,
     /// alternatives); repeatable.
@@ -111,6 +115,28 @@ impl Preset {
             fleet_demos: 60,
             many_tasks: vec![TaskKind::MarkerToCup],
             replay_episodes: 5,
+        }
+    }
+
+    pub(crate) fn smoke() -> Self {
+        Self {
+            name: "smoke".into(),
+            rollouts: 2,
+            ablation_rollouts: 2,
+            seeds: 1,
+            epochs: 2,
+            steps_per_epoch: 2,
+            unit_demos: 3,
+            cotrain_fr3: 2,
+            cotrain_ur5: 2,
+            cotrain_tasks: vec![TaskKind::Stack],
+            zero_shot_ur5: 2,
+            hand: 2,
+            hand_fr3: 2,
+            fleet_units: 2,
+            fleet_demos: 2,
+            many_tasks: vec![TaskKind::MarkerToCup],
+            replay_episodes: 1,
         }
     }
 
@@ -427,6 +453,7 @@ impl Ctx {
             seed: self.seed.wrapping_add(100_000),
             continuous: false,
             trace: false,
+            adapter_file: None,
         }
     }
 
@@ -1667,6 +1694,8 @@ pub(crate) fn today() -> String {
 pub(crate) fn run(args: &ReproduceArgs) -> Result<()> {
     let mut preset = if args.full {
         Preset::full()
+    } else if args.smoke {
+        Preset::smoke()
     } else {
         Preset::quick()
     };

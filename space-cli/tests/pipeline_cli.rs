@@ -104,6 +104,11 @@ fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
     assert_eq!(a["summary"]["task"], "pnp-box");
     assert_eq!(a["summary"]["executor"], "adapter");
     assert_eq!(a["summary"]["success"]["trials"], 3);
+    let track = a["summary"]["tracking_error_mm"].as_f64().unwrap();
+    assert!(
+        track > 0.0 && track < 50.0,
+        "Δp tracking error {track} mm/tick"
+    );
     assert_eq!(a["eval"]["outcomes"].as_array().unwrap().len(), 3);
     // Same seed, same outcomes, whatever the thread count.
     assert_eq!(a["eval"]["outcomes"], b["eval"]["outcomes"]);
@@ -113,6 +118,24 @@ fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
         w > 1.2,
         "the adapter amplifies the FR3's under-reach: W0[0][0] = {w}"
     );
+
+    // A saved adapter (space calibrate) replaces the calibration before the rollouts.
+    ok(space()
+        .args(["calibrate", "--trajectories", "2", "--steps", "30", "--out"])
+        .arg(d.join("cal"))
+        .output()
+        .unwrap());
+    let c = eval(
+        &model,
+        &d.join("ec"),
+        &["--adapter", d.join("cal/adapter.json").to_str().unwrap()],
+    );
+    let saved = space_core::ActionAdapter::load(&d.join("cal/adapter.json")).unwrap();
+    assert_eq!(
+        c["eval"]["calibration"]["w0_diag"][0].as_f64().unwrap(),
+        saved.w0()[(0, 0)]
+    );
+    assert_eq!(c["eval"]["outcomes"].as_array().unwrap().len(), 3);
 
     // Sharded: two halves merge into the unsharded result.
     eval(&model, &d.join("s0"), &["--shard", "0/2"]);
@@ -255,5 +278,92 @@ fn nonsense_flags_are_one_line_usage_errors() {
         if !args.contains(&"--full".to_string()) {
             assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
         }
+    }
+}
+
+#[test]
+fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let run = |extra: &[&str]| {
+        ok(space()
+            .args([
+                "reproduce",
+                "--smoke",
+                "--only",
+                "raw",
+                "--only",
+                "payload",
+                "--threads",
+                "2",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap())
+    };
+    let t0 = std::time::Instant::now();
+    run(&[]);
+    let first = t0.elapsed();
+    let r = json(&out.join("results.json"));
+    let ids: Vec<&str> = r["experiments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["payload", "raw"], "report order, not flag order");
+    for e in r["experiments"].as_array().unwrap() {
+        assert!(!e["claims"].as_array().unwrap().is_empty());
+        for p in e["plots"].as_array().unwrap() {
+            let svg = std::fs::read_to_string(out.join(p.as_str().unwrap())).unwrap();
+            assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{p}");
+        }
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| experiment | claim | rule | measured | verdict |"));
+    assert!(report.contains("Payload 90 g → 530 g"));
+    // Everything is cached: a rerun only re-renders, and gives the same numbers.
+    let t1 = std::time::Instant::now();
+    run(&[]);
+    assert!(t1.elapsed() < first, "{:?} vs {first:?}", t1.elapsed());
+    let again = json(&out.join("results.json"));
+    for (a, b) in r["experiments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(again["experiments"].as_array().unwrap())
+    {
+        assert_eq!(a["numbers"], b["numbers"]);
+        assert_eq!(a["claims"], b["claims"]);
+    }
+    // Shards of the experiments merge into the same report.
+    let (s0, s1) = (dir.path().join("s0"), dir.path().join("s1"));
+    for (i, d) in [&s0, &s1].iter().enumerate() {
+        ok(space()
+            .args(["reproduce", "--smoke", "--only", "raw", "--only", "payload"])
+            .args(["--shard", &format!("{i}/2"), "--out"])
+            .arg(d)
+            .output()
+            .unwrap());
+    }
+    ok(space()
+        .arg("merge")
+        .arg(&s1)
+        .arg(&s0)
+        .arg("--out")
+        .arg(dir.path().join("m"))
+        .output()
+        .unwrap());
+    let m = json(&dir.path().join("m/results.json"));
+    for (a, b) in r["experiments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(m["experiments"].as_array().unwrap())
+    {
+        assert_eq!(a["id"], b["id"]);
+        assert_eq!(a["numbers"], b["numbers"]);
     }
 }

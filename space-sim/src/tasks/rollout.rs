@@ -46,6 +46,11 @@ pub struct RolloutOutcome {
     pub ticks: u64,
     /// How it ended.
     pub end: RolloutEnd,
+    /// Mean distance between the policy's per-step target Δp and the
+    /// achieved one, mm per tick (translation; `None` for command policies,
+    /// whose actions are not motions).
+    #[serde(default)]
+    pub tracking_error_mm: Option<f64>,
     /// Adapter bias `b` after every tick (base frame, m and rad; empty
     /// unless tracing was asked for and the executor has an adapter).
     pub bias_trace: Vec<[f64; 6]>,
@@ -90,9 +95,16 @@ where
     let mut bias_trace = Vec::new();
     let mut gripper_trace = Vec::new();
     let mut end = RolloutEnd::TimeLimit;
+    let deltas = exec.mode() != space_core::exec::ExecMode::Command;
+    let (mut err_sum, mut err_n) = (0.0, 0usize);
     while !env.done() {
         match exec.tick(env, policy) {
             Ok(report) => {
+                if deltas {
+                    let e = report.delta_obs.fixed_rows::<3>(0) - report.action.fixed_rows::<3>(0);
+                    err_sum += e.norm() * 1e3;
+                    err_n += 1;
+                }
                 if options.trace {
                     if let Some(a) = exec.adapter() {
                         let b = a.b();
@@ -129,6 +141,7 @@ where
         completion_time_s: env.completion_time_s(),
         ticks: env.ticks(),
         end,
+        tracking_error_mm: (err_n > 0).then(|| err_sum / err_n as f64),
         bias_trace,
         gripper_trace,
     })
@@ -215,6 +228,15 @@ impl SuccessRate {
     }
 }
 
+/// Mean per-tick tracking error over the rollouts that report one, mm.
+pub fn mean_tracking_error_mm(outcomes: &[RolloutOutcome]) -> Option<f64> {
+    let v: Vec<f64> = outcomes
+        .iter()
+        .filter_map(|o| o.tracking_error_mm)
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
 /// Median completion time of the successful rollouts, s.
 pub fn median_completion_s(outcomes: &[RolloutOutcome]) -> Option<f64> {
     let mut t: Vec<f64> = outcomes
@@ -262,6 +284,7 @@ mod tests {
             completion_time_s: t,
             ticks: 0,
             end: RolloutEnd::TimeLimit,
+            tracking_error_mm: None,
             bias_trace: vec![],
             gripper_trace: vec![],
         };

@@ -1,0 +1,93 @@
+//! Policy rollouts on a task through `space-core`'s executor: the scripted
+//! expert succeeds as a (command, horizon-1) policy, a faulty policy ends
+//! the rollout with a reason instead of an error, an idle one runs into the
+//! time limit, and evaluations are deterministic.
+
+use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::linear_arm::ConstantPolicy;
+use space_core::{ActionTarget, Vec6};
+use space_sim::robots::ArmSpec;
+use space_sim::tasks::expert::{Expert, ExpertParams};
+use space_sim::tasks::rollout::{evaluate, rollout, RolloutEnd, RolloutOptions, SuccessRate};
+use space_sim::tasks::{Task, TaskEnv, TaskKind};
+
+fn command_exec(h: usize) -> Executor {
+    let p = ExecParams {
+        execute: 1,
+        ..Default::default()
+    };
+    Executor::new(ExecMode::Command, p, h, None).unwrap()
+}
+
+#[test]
+fn the_expert_succeeds_as_a_policy_and_evaluations_repeat_bit_for_bit() {
+    let task = Task::of(TaskKind::PnpBox);
+    let mut env = TaskEnv::fr3(task, &ArmSpec::default()).unwrap();
+    let mut expert = Expert::new(TaskKind::PnpBox, ExpertParams::default());
+    let mut exec = command_exec(1);
+    let run = |env: &mut _, exec: &mut _, expert: &mut Expert| {
+        expert.reset();
+        let mut out = Vec::new();
+        for i in 0..2 {
+            expert.reset();
+            out.extend(
+                evaluate(env, exec, expert, i..i + 1, 7, RolloutOptions::default()).unwrap(),
+            );
+        }
+        out
+    };
+    let a = run(&mut env, &mut exec, &mut expert);
+    let b = run(&mut env, &mut exec, &mut expert);
+    for (o, p) in a.iter().zip(&b) {
+        assert!(o.success, "{o:?}");
+        assert_eq!(o.end, RolloutEnd::Success);
+        let t = o.completion_time_s.unwrap();
+        assert!(t > 1.0 && t <= TaskKind::PnpBox.time_limit_s(), "{t}");
+        assert_eq!(
+            o.ticks as f64 / 15.0,
+            t,
+            "the rollout stops at the first success"
+        );
+        assert_eq!(t.to_bits(), p.completion_time_s.unwrap().to_bits());
+        assert_eq!(o.seed, p.seed);
+    }
+    assert_eq!(a[0].layout, Some(0));
+    assert_eq!(a[1].layout, Some(1));
+    assert_eq!(SuccessRate::of(&a).successes, 2);
+}
+
+#[test]
+fn a_faulty_policy_ends_the_rollout_with_a_reason_and_an_idle_one_times_out() {
+    let task = Task::of(TaskKind::PnpBox);
+    let mut env = TaskEnv::fr3(task.clone(), &ArmSpec::default()).unwrap();
+    let mut exec = command_exec(4);
+    let mut nan = ConstantPolicy::new(Vec6::repeat(f64::NAN), 0.0, 4, ActionTarget::Command);
+    let o = rollout(
+        &mut env,
+        &mut exec,
+        &mut nan,
+        task.eval_layout(0, 1),
+        RolloutOptions::default(),
+    )
+    .unwrap();
+    assert!(!o.success);
+    match &o.end {
+        RolloutEnd::Fault { reason } => assert!(reason.contains("non-finite"), "{reason}"),
+        other => panic!("expected a fault, got {other:?}"),
+    }
+    assert_eq!(o.ticks, 0);
+    // The same environment runs the next rollout normally.
+    let mut idle = ConstantPolicy::new(Vec6::zeros(), 0.0, 4, ActionTarget::Command);
+    let opts = RolloutOptions {
+        trace: true,
+        ..Default::default()
+    };
+    let o = rollout(&mut env, &mut exec, &mut idle, task.eval_layout(1, 2), opts).unwrap();
+    assert_eq!(o.end, RolloutEnd::TimeLimit);
+    assert_eq!(
+        o.ticks,
+        (TaskKind::PnpBox.time_limit_s() * 15.0).ceil() as u64
+    );
+    assert_eq!(o.gripper_trace.len() as u64, o.ticks);
+    assert!(o.bias_trace.is_empty(), "no adapter, no bias trace");
+}
