@@ -36,7 +36,7 @@ pub(crate) fn bars(
         .margin(10)
         .x_label_area_size(36)
         .y_label_area_size(300)
-        .build_cartesian_2d(0.0..x_max, (0..n).into_segmented())
+        .build_cartesian_2d(0.0..x_max, (0..(n - 1).max(1)).into_segmented())
         .context("plot")?;
     let labels: Vec<String> = bars.iter().map(|b| b.label.clone()).collect();
     chart
@@ -118,6 +118,7 @@ pub(crate) fn lines(
         .y_desc(y_label)
         .draw()
         .context("plot")?;
+    // The first series is SPACE's colour, the second the baseline's.
     for (k, (label, points)) in series.iter().enumerate() {
         let colour = COLOURS[k % 3];
         chart

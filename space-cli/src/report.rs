@@ -14,7 +14,7 @@ pub(crate) fn markdown(r: &ReproduceResults) -> String {
     let _ = writeln!(
         s,
         "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), {} epochs × {} steps of 256), \
-         seed {}, {} on {}; wall time {:.0} s{}.\n",
+         seed {}, {} on {}; this invocation took {:.0} s (steps found in its cache are reused, not re-run){}.\n",
         r.preset.name,
         r.preset.rollouts,
         r.preset.ablation_rollouts,

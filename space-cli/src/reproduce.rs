@@ -712,7 +712,77 @@ fn exp_replay(ctx: &Ctx) -> Result<Experiment> {
         ],
     )?;
     e.plots.push(plot.into());
+    let trace = replay_trace(ctx)?;
+    let plot = "plots/replay-trace.svg";
+    let series = |k: usize| -> Vec<(f64, f64)> {
+        trace[k]
+            .iter()
+            .enumerate()
+            .map(|(t, v)| (t as f64 / 15.0, v * 1e3))
+            .collect()
+    };
+    crate::plot::lines(
+        &ctx.out.join(plot),
+        "A UR5 teleop episode replayed on the FR3: position error over time",
+        "time, s",
+        "TCP position error, mm",
+        &[
+            ("Δp + adapter".into(), series(1)),
+            ("commands".into(), series(0)),
+        ],
+    )?;
+    e.plots.push(plot.into());
     Ok(e)
+}
+
+/// Per-step position error of one UR5 teleop episode replayed on FR3 unit 1
+/// by its commands and by Δp + adapter (cached).
+fn replay_trace(ctx: &Ctx) -> Result<[Vec<f64>; 2]> {
+    let path = ctx.out.join("cache/replay-trace.json");
+    if let Some((seed, t)) = read_json::<(u64, [Vec<f64>; 2])>(&path) {
+        if seed == ctx.seed {
+            return Ok(t);
+        }
+    }
+    ctx.status("tracking trace");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(ctx.seed.wrapping_add(3));
+    let eps = record_teleop_episodes(
+        Robot::Ur5,
+        &HardwareUnit::ur5_unit_1(),
+        PlantKind::Rapier,
+        1,
+        5,
+        ctx.seed,
+        &mut rng,
+        &|| {},
+    )?;
+    let spec = ArmSpec {
+        unit: Some(HardwareUnit::fr3_unit_1()),
+        plant: PlantKind::Rapier,
+        seed: ctx.seed.wrapping_add(9),
+        ..Default::default()
+    };
+    let (_, mut adapter) = replay_on(
+        Robot::Fr3,
+        &spec,
+        &eps[..0],
+        &CalibParams::default(),
+        &mut rng,
+        &|| {},
+    )?;
+    let mut arm = space_sim::robots::fr3(&spec)?;
+    let home = nalgebra::SVector::<f64, 7>::from(space_sim::arm::FR3_HOME);
+    let recorded: Vec<Pose> = eps[0].poses().copied().collect();
+    arm.reset(&home)?;
+    let c = space_sim::replay::replay_commands_poses(&mut arm, &eps[0])?;
+    arm.reset(&home)?;
+    let d = space_sim::replay::replay_deltas_poses(&mut arm, &eps[0], &mut adapter)?;
+    let t = [
+        space_sim::replay::tracking_error_trace(&recorded, &c),
+        space_sim::replay::tracking_error_trace(&recorded, &d),
+    ];
+    write_json(&path, &(ctx.seed, &t))?;
+    Ok(t)
 }
 
 fn bar(label: &str, value: f64, interval: Option<(f64, f64)>, group: usize) -> crate::plot::Bar {
@@ -1392,9 +1462,9 @@ fn exp_raw(ctx: &Ctx) -> Result<Experiment> {
     e.rows.push(row("Δp + adapter", "", s.show()));
     e.claims.push(Claim {
         claim: "a Δp policy without the adapter fails (under-reach)".into(),
-        rule: "raw success ≤ 20 % and ≤ ½ × the adapter's".into(),
+        rule: "raw success ≤ 20 % and ≥ 30 pp below the adapter's".into(),
         measured: format!("{:.0} % vs {:.0} %", r.pct(), s.pct()),
-        reproduced: r.pct() <= 20.0 && r.pct() <= 0.5 * s.pct(),
+        reproduced: r.pct() <= 20.0 && s.pct() - r.pct() >= 30.0,
     });
     num(&mut e.numbers, "raw", &r);
     num(&mut e.numbers, "space", &s);

@@ -190,12 +190,31 @@ fn commands_rotvec(ep: &Episode) -> impl Iterator<Item = Vec6> + '_ {
 
 /// Replay the recorded commands open-loop on `arm` (already at its start).
 pub fn replay_commands<A: Arm>(arm: &mut A, ep: &Episode) -> Result<ReplayError> {
+    let poses = replay_commands_poses(arm, ep)?;
+    let recorded: Vec<Pose> = ep.poses().copied().collect();
+    Ok(tracking_error(&recorded, &poses))
+}
+
+/// [`replay_commands`], returning the replayed TCP poses (start included).
+pub fn replay_commands_poses<A: Arm>(arm: &mut A, ep: &Episode) -> Result<Vec<Pose>> {
     let mut poses = vec![arm.tcp_to_base()];
     for u in commands_rotvec(ep).take(ep.steps.len().saturating_sub(1)) {
         poses.push(arm.step(&u, 0.0)?.tcp_to_base);
     }
-    let recorded: Vec<Pose> = ep.poses().copied().collect();
-    Ok(tracking_error(&recorded, &poses))
+    Ok(poses)
+}
+
+/// Position error per step of `replayed` against `recorded`, both relative
+/// to their starts, m.
+pub fn tracking_error_trace(recorded: &[Pose], replayed: &[Pose]) -> Vec<f64> {
+    let (Some(r0), Some(p0)) = (recorded.first(), replayed.first()) else {
+        return Vec::new();
+    };
+    recorded
+        .iter()
+        .zip(replayed)
+        .map(|(r, p)| (r0.delta_to(r).lin - p0.delta_to(p).lin).norm())
+        .collect()
 }
 
 /// Replay the recorded state deltas through `adapter` (reset first, online
@@ -205,6 +224,17 @@ pub fn replay_deltas<A: Arm>(
     ep: &Episode,
     adapter: &mut ActionAdapter,
 ) -> Result<ReplayError> {
+    let poses = replay_deltas_poses(arm, ep, adapter)?;
+    let recorded: Vec<Pose> = ep.poses().copied().collect();
+    Ok(tracking_error(&recorded, &poses))
+}
+
+/// [`replay_deltas`], returning the replayed TCP poses (start included).
+pub fn replay_deltas_poses<A: Arm>(
+    arm: &mut A,
+    ep: &Episode,
+    adapter: &mut ActionAdapter,
+) -> Result<Vec<Pose>> {
     adapter.reset();
     let recorded: Vec<Pose> = ep.poses().copied().collect();
     let mut poses = vec![arm.tcp_to_base()];
@@ -216,5 +246,5 @@ pub fn replay_deltas<A: Arm>(
         adapter.observe(&p.delta_to(&tick.tcp_to_base).to_rotvec6(), &tick.executed);
         poses.push(tick.tcp_to_base);
     }
-    Ok(tracking_error(&recorded, &poses))
+    Ok(poses)
 }
