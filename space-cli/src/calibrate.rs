@@ -109,7 +109,8 @@ pub(crate) fn run(args: &CalibrateArgs) -> Result<()> {
     };
     let json = serde_json::to_string_pretty(&results)?;
     let path = args.out.join("results.json");
-    std::fs::write(&path, &json).with_context(|| format!("cannot write {}", path.display()))?;
+    space_core::util::write_atomic(&path, json.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
     if args.json {
         println!("{json}");
     } else {

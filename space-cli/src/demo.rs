@@ -207,7 +207,7 @@ pub(crate) fn run(args: &DemoArgs) -> Result<()> {
         modes,
     };
     let json = serde_json::to_string_pretty(&results)?;
-    std::fs::write(args.out.join("results.json"), &json)
+    space_core::util::write_atomic(&args.out.join("results.json"), json.as_bytes())
         .with_context(|| format!("cannot write {}", args.out.join("results.json").display()))?;
     if args.json {
         println!("{json}");

@@ -40,6 +40,14 @@ pub(crate) struct TrainArgs {
     /// Worker threads (results are bit-identical for a given count).
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Save the checkpoint (with the optimiser and sampler state) every this
+    /// many epochs, so a killed run resumes where it stopped (0 = only at the end).
+    #[arg(long, default_value_t = 10)]
+    checkpoint_every: usize,
+    /// Start from scratch even when OUT/model holds a resumable checkpoint
+    /// of the same configuration.
+    #[arg(long)]
+    restart: bool,
     /// Output folder: the checkpoint goes to OUT/model, results to OUT/results.json.
     #[arg(long, default_value = "out/train")]
     out: PathBuf,
@@ -76,6 +84,17 @@ fn parse_source(spec: &str) -> Result<Source> {
         .with_proprio_mask(mask))
 }
 
+/// `Some` when `dir` holds a trainer checkpoint written with `config`
+/// (same data is checked by `Trainer::resume` itself).
+fn resumable(dir: &std::path::Path, config: &TrainConfig, restart: bool) -> Option<()> {
+    if restart {
+        return None;
+    }
+    let text = std::fs::read_to_string(dir.join(space_policy::checkpoint::TRAINER_JSON)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    (v.get("config")? == &serde_json::to_value(config).ok()?).then_some(())
+}
+
 pub(crate) fn run(args: &TrainArgs) -> Result<()> {
     if args.epochs == 0 || args.batch == 0 || args.threads == 0 {
         usage!("--epochs, --batch and --threads must be at least 1");
@@ -96,9 +115,34 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
-    let mut trainer = Trainer::new(config, sources)?;
+    let model_dir = args.out.join("model");
+    let mut trainer = match resumable(&model_dir, &config, args.restart) {
+        Some(()) => match Trainer::resume(&model_dir, sources.clone()) {
+            Ok(t) => {
+                eprintln!(
+                    "resuming from the checkpoint in {} (epoch {} of {}); --restart starts over",
+                    model_dir.display(),
+                    t.epoch(),
+                    args.epochs
+                );
+                t
+            }
+            Err(e) => {
+                eprintln!(
+                    "the checkpoint in {} cannot be resumed ({e}); training from scratch",
+                    model_dir.display()
+                );
+                Trainer::new(config, sources)?
+            }
+        },
+        None => Trainer::new(config, sources)?,
+    };
     let pb = spinner(args.epochs as u64, "training");
-    let history = trainer.train_with(|rec| {
+    pb.set_position(trainer.epoch() as u64);
+    let mut save_error = None;
+    let every = args.checkpoint_every;
+    while trainer.epoch() < args.epochs {
+        let rec = trainer.train_epoch()?;
         pb.set_position(rec.epoch as u64 + 1);
         pb.set_message(format!(
             "training (loss {:.4}, val {})",
@@ -107,9 +151,18 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
                 .map(|v| format!("{v:.4}"))
                 .unwrap_or_else(|| "-".into())
         ));
-    })?;
+        if every > 0 && trainer.epoch() % every == 0 && trainer.epoch() < args.epochs {
+            if let Err(e) = trainer.save_checkpoint(&model_dir) {
+                save_error = Some(e);
+                break;
+            }
+        }
+    }
+    if let Some(e) = save_error {
+        return Err(e).context("cannot save the checkpoint");
+    }
+    let history = trainer.history().clone();
     pb.finish_and_clear();
-    let model_dir = args.out.join("model");
     trainer.save_checkpoint(&model_dir)?;
     #[derive(Serialize)]
     struct Results<'a> {
@@ -123,7 +176,8 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
         history: &history,
     })?;
     let path = args.out.join("results.json");
-    std::fs::write(&path, &json).with_context(|| format!("cannot write {}", path.display()))?;
+    space_core::util::write_atomic(&path, json.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
     if args.json {
         println!("{json}");
     } else if let Some(last) = history.epochs.last() {
