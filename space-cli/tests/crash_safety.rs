@@ -76,7 +76,13 @@ fn a_killed_training_resumes_from_its_checkpoint_to_the_same_weights() {
             .is_some_and(|e| e >= 10)
     });
     // Whatever the kill left is either nothing or a readable checkpoint.
-    assert!(!b.join("results.json").exists() || std::fs::read(b.join("results.json")).is_ok());
+    if let Ok(text) = std::fs::read_to_string(b.join("results.json")) {
+        serde_json::from_str::<serde_json::Value>(&text).expect("torn results.json");
+    }
+    if json.exists() {
+        let t = std::fs::read_to_string(&json).unwrap();
+        serde_json::from_str::<serde_json::Value>(&t).expect("torn trainer.json");
+    }
     let err = run_ok(&mut train(&b));
     // A kill between the checkpoint's files makes it unusable: then the
     // rerun says so and starts over; either way the weights must agree.

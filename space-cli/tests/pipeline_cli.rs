@@ -269,8 +269,7 @@ fn nonsense_flags_are_one_line_usage_errors() {
         let out = space().args(&args).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
-            out.status.code() == Some(2)
-                || (args.contains(&"--config".to_string()) && out.status.code() == Some(1)),
+            out.status.code() == Some(2),
             "{args:?}: {:?} {err}",
             out.status
         );
