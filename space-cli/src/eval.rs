@@ -15,6 +15,8 @@ use space_core::{ActionTarget, AdapterParams, Policy};
 use space_sim::robots::PlantKind;
 use space_sim::tasks::rollout::{mean_tracking_error_mm, median_completion_s, SuccessRate};
 use space_sim::tasks::{TaskConfig, TaskKind, TaskObs};
+use space_sim::FaultPlan;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Options of `space eval`.
@@ -69,6 +71,11 @@ pub(crate) struct EvalArgs {
     /// Record the adapter bias per tick in results.json.
     #[arg(long)]
     trace: bool,
+    /// Faults to inject into every rollout: none, standard (all of them),
+    /// dropout, latency, torque, slip (one part of the standard mix), or a
+    /// TOML file with a `FaultPlan` (see `space_sim::faults`).
+    #[arg(long, default_value = "none")]
+    faults: String,
     /// Worker threads; default: all cores.
     #[arg(long)]
     threads: Option<usize>,
@@ -96,6 +103,9 @@ pub(crate) struct EvalSummary {
     #[serde(default)]
     pub(crate) tracking_error_mm: Option<f64>,
     pub(crate) faults: usize,
+    /// Injected faults over all rollouts, by kind (`--faults`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub(crate) injected: BTreeMap<String, usize>,
 }
 
 impl EvalSummary {
@@ -119,13 +129,24 @@ impl EvalSummary {
                 .iter()
                 .filter(|r| matches!(r.end, space_sim::tasks::rollout::RolloutEnd::Fault { .. }))
                 .count(),
+            injected: o.outcomes.iter().flat_map(|r| &r.faults).fold(
+                BTreeMap::new(),
+                |mut m, e| {
+                    let name = serde_json::to_value(e.kind)
+                        .ok()
+                        .and_then(|v| v.as_str().map(String::from))
+                        .unwrap_or_default();
+                    *m.entry(name).or_insert(0) += 1;
+                    m
+                },
+            ),
         }
     }
 
     pub(crate) fn line(&self) -> String {
         let r = &self.success;
         format!(
-            "{} on {} ({}), {}: {}/{} = {:.0} % [95 % CI {:.0}–{:.0} %], median completion {}{}{}",
+            "{} on {} ({}), {}: {}/{} = {:.0} % [95 % CI {:.0}–{:.0} %], median completion {}{}{}{}",
             self.task,
             self.robot,
             self.unit,
@@ -145,6 +166,16 @@ impl EvalSummary {
                 format!(", {} faulted", self.faults)
             } else {
                 String::new()
+            },
+            if self.injected.is_empty() {
+                String::new()
+            } else {
+                let parts: Vec<String> = self
+                    .injected
+                    .iter()
+                    .map(|(k, n)| format!("{n} {k}"))
+                    .collect();
+                format!("; injected: {}", parts.join(", "))
             }
         )
     }
@@ -157,6 +188,53 @@ pub(crate) struct EvalResults {
     pub(crate) shard: Shard,
     pub(crate) summary: EvalSummary,
     pub(crate) eval: EvalOutcome,
+}
+
+/// `--faults`: a named plan or a TOML file.
+pub(crate) fn parse_faults(s: &str) -> Result<FaultPlan> {
+    let all = FaultPlan::standard();
+    let none = FaultPlan::default();
+    let plan = match s {
+        "none" => none,
+        "standard" | "all" => all,
+        "dropout" => FaultPlan {
+            dropout_prob: all.dropout_prob,
+            dropout: all.dropout,
+            ..none
+        },
+        "latency" => FaultPlan {
+            latency_spike: all.latency_spike,
+            ..none
+        },
+        "torque" => FaultPlan {
+            torque_limit: all.torque_limit,
+            ..none
+        },
+        "slip" => FaultPlan {
+            grasp_slip_after_s: all.grasp_slip_after_s,
+            ..none
+        },
+        path if path.ends_with(".toml") => {
+            let text = match std::fs::read_to_string(path) {
+                Ok(t) => t,
+                Err(e) => usage!("--faults {path}: {e}"),
+            };
+            match toml::from_str::<FaultPlan>(&text) {
+                Ok(p) => p,
+                Err(e) => usage!(
+                    "--faults {path}: not a fault plan: {}",
+                    e.message().lines().next().unwrap_or("")
+                ),
+            }
+        }
+        other => usage!(
+            "unknown --faults `{other}`: use none, standard, dropout, latency, torque, slip or a .toml file"
+        ),
+    };
+    if let Err(e) = plan.check() {
+        usage!("--faults: {e}");
+    }
+    Ok(plan)
 }
 
 pub(crate) fn parse_calib_pattern(s: &str) -> Result<CalibPattern> {
@@ -190,6 +268,58 @@ pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 }
 
 pub(crate) fn run(args: &EvalArgs) -> Result<()> {
+    // Checks that need nothing but the flags come first: a bad flag is
+    // reported before any checkpoint is read.
+    let faults = parse_faults(&args.faults)?;
+    if args.rollouts == 0 {
+        usage!("--rollouts must be at least 1");
+    }
+    if args.threads == Some(0) {
+        usage!("--threads must be at least 1");
+    }
+    if args.execute == 0 {
+        usage!("--execute must be at least 1");
+    }
+    let shard = match &args.shard {
+        Some(s) => match Shard::parse(s) {
+            Ok(s) => s,
+            Err(e) => usage!("{e}"),
+        },
+        None => Shard::default(),
+    };
+    if args.continuous && shard.count > 1 {
+        usage!("--continuous runs the rollouts in sequence and cannot be sharded");
+    }
+    let calib = CalibParams {
+        pattern: parse_calib_pattern(&args.calib_pattern)?,
+        trajectories: args.calib_trajectories,
+        steps: args.calib_steps,
+        ..Default::default()
+    };
+    if let Err(e) = calib.check() {
+        usage!("calibration: {e}");
+    }
+    if let Some(m) = args.object_mass_kg {
+        if !(m.is_finite() && m > 0.0 && m <= 5.0) {
+            usage!("--object-mass-kg must be in (0, 5], got {m}");
+        }
+    }
+    let executor_flag = match &args.executor {
+        Some(e) => match ExecutorKind::parse(e) {
+            Some(k) => Some(k),
+            None => usage!("unknown --executor `{e}`: use {}", ExecutorKind::NAMES),
+        },
+        None => None,
+    };
+    let (robot, arm) = args.robot.spec(args.seed)?;
+    if arm.plant != PlantKind::Rapier {
+        usage!("--plant nominal has no objects to manipulate: tasks need --plant rapier");
+    }
+    if let Some(t) = &args.task {
+        if let Err(e) = TaskKind::parse(t) {
+            usage!("--task: {e}");
+        }
+    }
     if !args.model.join("model.json").exists() {
         usage!(
             "no checkpoint at {} (train one with `space train`, or pass --model DIR)",
@@ -197,10 +327,6 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         );
     }
     let policy = SimPolicy::load(&args.model)?;
-    let (robot, arm) = args.robot.spec(args.seed)?;
-    if arm.plant != PlantKind::Rapier {
-        usage!("--plant nominal has no objects to manipulate: tasks need --plant rapier");
-    }
     let task_name = match (&args.task, trained_task(&policy)) {
         (Some(t), _) => t.clone(),
         (None, Some(t)) => t,
@@ -212,17 +338,9 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         Ok(k) => k,
         Err(e) => usage!("--task: {e}"),
     };
-    if let Some(m) = args.object_mass_kg {
-        if !(m.is_finite() && m > 0.0 && m <= 5.0) {
-            usage!("--object-mass-kg must be in (0, 5], got {m}");
-        }
-    }
     let target = Policy::<TaskObs>::target(&policy);
-    let executor = match &args.executor {
-        Some(e) => match ExecutorKind::parse(e) {
-            Some(k) => k,
-            None => usage!("unknown --executor `{e}`: use {}", ExecutorKind::NAMES),
-        },
+    let executor = match executor_flag {
+        Some(k) => k,
         None => match target {
             ActionTarget::Command => ExecutorKind::Command,
             _ => ExecutorKind::Adapter,
@@ -265,19 +383,6 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
             );
         }
     }
-    if args.rollouts == 0 {
-        usage!("--rollouts must be at least 1");
-    }
-    let shard = match &args.shard {
-        Some(s) => match Shard::parse(s) {
-            Ok(s) => s,
-            Err(e) => usage!("{e}"),
-        },
-        None => Shard::default(),
-    };
-    if args.continuous && shard.count > 1 {
-        usage!("--continuous runs the rollouts in sequence and cannot be sharded");
-    }
     let horizon = Policy::<TaskObs>::horizon(&policy);
     let exec = ExecParams {
         execute: args.execute,
@@ -285,15 +390,6 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
     };
     if let Err(e) = exec.check(horizon, executor.mode()) {
         usage!("--execute: {e}");
-    }
-    let calib = CalibParams {
-        pattern: parse_calib_pattern(&args.calib_pattern)?,
-        trajectories: args.calib_trajectories,
-        steps: args.calib_steps,
-        ..Default::default()
-    };
-    if let Err(e) = calib.check() {
-        usage!("calibration: {e}");
     }
     let setting = EvalSetting {
         robot,
@@ -312,6 +408,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         continuous: args.continuous,
         trace: args.trace,
         adapter_file: args.adapter.clone(),
+        faults,
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;

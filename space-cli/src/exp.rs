@@ -16,6 +16,7 @@ use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
 use space_sim::tasks::rollout::{rollout, RolloutOptions, RolloutOutcome};
 use space_sim::tasks::{Fr3TaskEnv, Layout, Task, TaskConfig, TaskEnv, TaskObs, Ur5TaskEnv};
+use space_sim::FaultPlan;
 
 use crate::sim::Robot;
 
@@ -93,6 +94,12 @@ impl SimEnv {
             }
             Ok(if n == 0 { 0.0 } else { sum / n as f64 })
         })
+    }
+
+    /// Inject `plan`'s faults into the following rollouts.
+    pub(crate) fn set_faults(&mut self, plan: FaultPlan) -> Result<()> {
+        on_env!(self, |env| env.embodiment_mut().set_faults(plan))?;
+        Ok(())
     }
 
     pub(crate) fn rollout(
@@ -267,6 +274,9 @@ pub(crate) struct EvalSetting {
     /// Use this saved adapter (`space calibrate`) instead of calibrating.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(crate) adapter_file: Option<std::path::PathBuf>,
+    /// Faults injected into every rollout (not into the calibration).
+    #[serde(default, skip_serializing_if = "FaultPlan::is_empty")]
+    pub(crate) faults: FaultPlan,
 }
 
 /// What the calibration before an evaluation gave.
@@ -464,6 +474,7 @@ pub(crate) fn evaluate(
     };
     let outcomes: Vec<RolloutOutcome> = if setting.continuous {
         let mut env = SimEnv::new(setting.robot, &task, &spec)?;
+        env.set_faults(setting.faults)?;
         let mut exec = make_exec()?;
         let mut pol = policy.clone();
         let mut out = Vec::new();
@@ -477,11 +488,9 @@ pub(crate) fn evaluate(
             .par_iter()
             .map_init(
                 || -> Result<(SimEnv, Executor, SimPolicy)> {
-                    Ok((
-                        SimEnv::new(setting.robot, &task, &spec)?,
-                        make_exec()?,
-                        policy.clone(),
-                    ))
+                    let mut env = SimEnv::new(setting.robot, &task, &spec)?;
+                    env.set_faults(setting.faults)?;
+                    Ok((env, make_exec()?, policy.clone()))
                 },
                 |state, &i| {
                     let (env, exec, pol) = state.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;

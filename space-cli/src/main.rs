@@ -86,6 +86,54 @@ enum Command {
     Merge(merge::MergeArgs),
 }
 
+/// Parses the command line. Negative numbers are values (`--kp-scale -1`
+/// reaches the range check instead of reading as a flag); a usage error is
+/// one line on stderr and exit code 2; help and version print as usual.
+fn parse(args: Vec<std::ffi::OsString>) -> Result<Cli, ExitCode> {
+    use clap::error::ErrorKind;
+    use clap::{CommandFactory, FromArgMatches};
+    let mut cmd = Cli::command();
+    let names: Vec<String> = cmd
+        .get_subcommands()
+        .map(|s| s.get_name().to_string())
+        .collect();
+    for name in names {
+        cmd = cmd.mut_subcommand(name, |s| {
+            s.mut_args(|a| {
+                if a.get_action().takes_values() {
+                    a.allow_negative_numbers(true)
+                } else {
+                    a
+                }
+            })
+        });
+    }
+    let err = match cmd.try_get_matches_from_mut(args) {
+        Ok(m) => match Cli::from_arg_matches(&m) {
+            Ok(cli) => return Ok(cli),
+            Err(e) => e.with_cmd(&cmd),
+        },
+        Err(e) => e,
+    };
+    match err.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => err.exit(),
+        _ => {
+            // clap's message, up to its usage block, on one line.
+            let text = err.render().to_string();
+            let parts: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more"))
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect();
+            eprintln!("{} (see --help)", parts.join(" "));
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let args = match config::expand(std::env::args_os().collect()) {
         Ok(a) => a,
@@ -94,7 +142,10 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let cli = Cli::parse_from(args);
+    let cli = match parse(args) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::Record(args) => record::run(&args),

@@ -137,21 +137,19 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
             usage!("--object-mass-kg must be in (0, 5], got {m}");
         }
     }
+    if !(args.fleet_spread.is_finite() && (0.0..=1.0).contains(&args.fleet_spread)) {
+        usage!(
+            "--fleet-spread must be in [0, 1], got {}",
+            args.fleet_spread
+        );
+    }
     let fleet = match args.fleet {
         Some(0) => usage!("--fleet needs at least one unit"),
-        Some(units) => {
-            if !(args.fleet_spread.is_finite() && (0.0..=1.0).contains(&args.fleet_spread)) {
-                usage!(
-                    "--fleet-spread must be in [0, 1], got {}",
-                    args.fleet_spread
-                );
-            }
-            Some(Fleet {
-                units,
-                spread: args.fleet_spread,
-                seed: args.fleet_seed,
-            })
-        }
+        Some(units) => Some(Fleet {
+            units,
+            spread: args.fleet_spread,
+            seed: args.fleet_seed,
+        }),
         None => None,
     };
     let shard = match &args.shard {

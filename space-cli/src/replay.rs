@@ -168,13 +168,17 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
     if args.dataset.is_none() && args.episodes == 0 {
         usage!("--episodes must be at least 1");
     }
+    if args.dataset.is_none() && args.waypoints == 0 {
+        usage!("--waypoints must be at least 1");
+    }
+    let from = parse_from(&args.from)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
     let episodes: Vec<Episode> = match &args.dataset {
         Some(path) => read_episodes(path)?,
         None => {
-            let (src_robot, src_unit) = parse_from(&args.from)?;
+            let (src_robot, src_unit) = from;
             let pb = spinner(args.episodes as u64, "recording");
             let eps = record_teleop_episodes(
                 src_robot,

@@ -25,6 +25,7 @@ use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{record, Fleet, RecordConfig, Source};
 use space_sim::tasks::rollout::SuccessRate;
 use space_sim::tasks::{TaskConfig, TaskKind};
+use space_sim::FaultPlan;
 use space_sim::HardwareUnit;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -454,6 +455,7 @@ impl Ctx {
             continuous: false,
             trace: false,
             adapter_file: None,
+            faults: FaultPlan::default(),
         }
     }
 

@@ -95,15 +95,26 @@ fn resumable(dir: &std::path::Path, config: &TrainConfig, restart: bool) -> Opti
     (v.get("config")? == &serde_json::to_value(config).ok()?).then_some(())
 }
 
+/// A training-parameter error in the command line's words: `obs_std_floor`
+/// reads `--obs-std-floor`.
+fn flag_error(msg: &str) -> String {
+    let mut out = msg.to_string();
+    for (field, flag) in [
+        ("`obs_std_floor`", "--obs-std-floor"),
+        ("`batch_size`", "--batch"),
+        ("`epochs`", "--epochs"),
+        ("`threads`", "--threads"),
+        ("`steps_per_epoch`", "--steps-per-epoch"),
+    ] {
+        out = out.replace(field, flag);
+    }
+    out
+}
+
 pub(crate) fn run(args: &TrainArgs) -> Result<()> {
     if args.epochs == 0 || args.batch == 0 || args.threads == 0 {
         usage!("--epochs, --batch and --threads must be at least 1");
     }
-    let sources = args
-        .sources
-        .iter()
-        .map(|s| parse_source(s))
-        .collect::<Result<Vec<_>>>()?;
     let config = TrainConfig {
         epochs: args.epochs,
         batch_size: args.batch,
@@ -113,6 +124,14 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         ..Default::default()
     };
+    if let Err(e) = config.validate() {
+        usage!("{}", flag_error(&e.to_string()));
+    }
+    let sources = args
+        .sources
+        .iter()
+        .map(|s| parse_source(s))
+        .collect::<Result<Vec<_>>>()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let model_dir = args.out.join("model");

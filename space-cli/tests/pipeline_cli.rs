@@ -162,6 +162,31 @@ fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
         .unwrap();
     assert!(!out.status.success());
 
+    // Under injected faults the sweep runs every rollout and records what
+    // was injected into each; the adapter stays finite (a non-finite one
+    // would end its rollout with a fault).
+    let f = eval(&model, &d.join("ef"), &["--faults", "standard"]);
+    let outcomes = f["eval"]["outcomes"].as_array().unwrap();
+    assert_eq!(outcomes.len(), 3);
+    for o in outcomes {
+        let kinds: Vec<&str> = o["faults"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["kind"].as_str().unwrap())
+            .collect();
+        assert!(kinds.contains(&"sensor_dropout"), "{kinds:?}");
+        assert!(o["stale_ticks"].as_u64().unwrap() > 0);
+        assert!(!o["end"].to_string().contains("non-finite"), "{}", o["end"]);
+    }
+    assert!(f["summary"]["injected"]["sensor_dropout"].as_u64().unwrap() > 0);
+    assert!(
+        f["eval"]["setting"]["faults"]["dropout_prob"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+
     // A Δp policy cannot run as a command policy.
     let out = space()
         .args(["eval", "--executor", "command", "--model"])
@@ -257,6 +282,12 @@ fn nonsense_flags_are_one_line_usage_errors() {
             missing.display().to_string(),
         ],
         vec!["reproduce".into(), "--only".into(), "everything".into()],
+        vec!["eval".into(), "--faults".into(), "gremlins".into()],
+        vec![
+            "eval".into(),
+            "--faults".into(),
+            missing.join("plan.toml").display().to_string(),
+        ],
         vec!["reproduce".into(), "--quick".into(), "--full".into()],
         vec!["reproduce".into(), "--shard".into(), "1/0".into()],
         vec![

@@ -14,6 +14,17 @@
 //! | [`ExecMode::Accumulate`] | `(p_t ⊕ (Δ_0 + … + Δ_k)) ⊖ p_{t+k}` (the delta-accumulation baseline) |
 //!
 //! A tick does not allocate: buffers are sized when the executor is built.
+//!
+//! # Missing and late pose readings
+//!
+//! The adapter learns only from deltas between two regularly timed pose
+//! samples. A tick whose [`ArmTick::timestamp_ns`] does not advance (the
+//! sensor dropped a reading and the arm repeated its last one) or advances by
+//! more than 1.5 or less than 0.5 control periods since the previous tick's
+//! sample (a latency spike starting or ending, or the tick after a dropout,
+//! whose delta spans two ticks) is reported with [`TickReport::fresh`] false
+//! and skips the update: a held reading would teach the adapter that the
+//! command moved nothing, a two-tick delta that it moved twice as far.
 
 use crate::adapter::{ActionAdapter, ObserveOutcome};
 use crate::interfaces::{Action, ActionTarget, Arm, ArmTick, Policy};
@@ -120,8 +131,12 @@ pub struct TickReport {
     pub delta_obs: Vec6,
     /// Whether the policy was queried this tick.
     pub replanned: bool,
-    /// The adapter update's outcome ([`ExecMode::Adapter`] only).
+    /// The adapter update's outcome ([`ExecMode::Adapter`] only; `None`
+    /// when the tick was not [`TickReport::fresh`]).
     pub adapter: Option<ObserveOutcome>,
+    /// Whether `delta_obs` spans exactly one control period between two pose
+    /// samples (see the [module docs](self#missing-and-late-pose-readings)).
+    pub fresh: bool,
 }
 
 /// Algorithm 1's executor (see the module docs).
@@ -163,6 +178,8 @@ pub struct Executor {
     /// Delta accumulation: chunk anchor pose and running sum.
     anchor: Pose,
     accum: Vec6,
+    /// Time stamp of the previous tick's pose sample, ns (`None` after a reset).
+    last_sample_ns: Option<u64>,
 }
 
 impl Executor {
@@ -200,6 +217,7 @@ impl Executor {
             tick: 0,
             anchor: Pose::identity(),
             accum: Vec6::zeros(),
+            last_sample_ns: None,
         })
     }
 
@@ -235,6 +253,7 @@ impl Executor {
         self.pos = 0;
         self.tick = 0;
         self.accum = Vec6::zeros();
+        self.last_sample_ns = None;
     }
 
     fn need_plan(&self) -> bool {
@@ -347,8 +366,12 @@ impl Executor {
         };
         let arm_tick = arm.step(&commanded, action.gripper)?;
         let delta_obs = p_t.delta_to(&arm_tick.tcp_to_base).to_rotvec6();
+        let fresh = self.sample_is_regular(arm_tick.timestamp_ns, arm.control_rate_hz());
+        self.last_sample_ns = Some(arm_tick.timestamp_ns);
         let adapter = match (self.mode, self.adapter.as_mut()) {
-            (ExecMode::Adapter, Some(a)) => Some(a.observe(&delta_obs, &arm_tick.executed)),
+            (ExecMode::Adapter, Some(a)) if fresh => {
+                Some(a.observe(&delta_obs, &arm_tick.executed))
+            }
             _ => None,
         };
         self.pos += 1;
@@ -361,7 +384,22 @@ impl Executor {
             delta_obs,
             replanned,
             adapter,
+            fresh,
         })
+    }
+
+    /// Whether a sample at `now_ns` follows the previous one by one control
+    /// period (within ±50 %); the first sample after a reset is taken as is.
+    fn sample_is_regular(&self, now_ns: u64, rate_hz: f64) -> bool {
+        let Some(last) = self.last_sample_ns else {
+            return true;
+        };
+        if now_ns <= last {
+            return false;
+        }
+        let period_ns = 1e9 / rate_hz;
+        let gap = (now_ns - last) as f64;
+        !period_ns.is_finite() || (gap >= 0.5 * period_ns && gap <= 1.5 * period_ns)
     }
 }
 
@@ -465,6 +503,82 @@ mod tests {
             .map(|_| ex.tick(&mut arm, &mut pol).unwrap().action[0])
             .collect();
         assert!((xs[5] - 3e-3).abs() < 1e-12, "{xs:?}");
+    }
+
+    /// A linear arm whose pose sensor drops the readings of chosen ticks: the
+    /// tick reports the last good pose and its time stamp again.
+    struct DroppingArm {
+        inner: LinearArm,
+        drop: fn(u64) -> bool,
+        ticks: u64,
+        reported: (Pose, u64),
+    }
+
+    impl Arm for DroppingArm {
+        type Obs = Pose;
+        fn tcp_to_base(&self) -> Pose {
+            self.reported.0
+        }
+        fn limits(&self) -> crate::CommandLimits {
+            self.inner.limits()
+        }
+        fn control_rate_hz(&self) -> f64 {
+            self.inner.control_rate_hz()
+        }
+        fn step(&mut self, command: &Vec6, gripper: f64) -> Result<ArmTick> {
+            let mut t = self.inner.step(command, gripper)?;
+            self.ticks += 1;
+            if (self.drop)(self.ticks) {
+                t.tcp_to_base = self.reported.0;
+                t.timestamp_ns = self.reported.1;
+            }
+            self.reported = (t.tcp_to_base, t.timestamp_ns);
+            Ok(t)
+        }
+        fn observe(&mut self) -> Result<Pose> {
+            Ok(self.reported.0)
+        }
+    }
+
+    #[test]
+    fn dropped_readings_skip_the_adapter_update() {
+        // The arm achieves 0.5 u - 3 mm z per tick; the adapter starts right.
+        let a = Mat6::identity() * 0.5;
+        let c = Vec6::new(0.0, 0.0, -0.003, 0.0, 0.0, 0.0);
+        let w_true = Mat6::identity() * 2.0;
+        let b_true = -(w_true * c);
+        let run = |drop: fn(u64) -> bool| {
+            let inner = LinearArm::new(a, c);
+            let start = (inner.pose(), 0);
+            let mut arm = DroppingArm {
+                inner,
+                drop,
+                ticks: 0,
+                reported: start,
+            };
+            let step = Vec6::new(0.004, -0.002, 0.001, 0.0, 0.0, 0.01);
+            let mut pol = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
+            let ad = ActionAdapter::new(w_true, b_true, params());
+            let mut ex = Executor::new(ExecMode::Adapter, ExecParams::default(), 16, Some(ad));
+            let ex = ex.as_mut().unwrap();
+            let fresh: Vec<bool> = (0..30)
+                .map(|_| ex.tick(&mut arm, &mut pol).unwrap().fresh)
+                .collect();
+            let ad = ex.adapter().unwrap();
+            let err = (ad.w() - w_true).amax().max((ad.b() - b_true).amax());
+            (fresh, err, ad.stats().updates)
+        };
+        let (fresh, err, updates) = run(|_| false);
+        assert!(fresh.iter().all(|&f| f));
+        assert_eq!(updates, 30);
+        assert!(err < 1e-9, "{err}");
+        // Every 5th reading missing: that tick and the next (a two-tick
+        // delta) are not fresh and teach the adapter nothing.
+        let (fresh, err, updates) = run(|t| t % 5 == 0);
+        let want: Vec<bool> = (1..=30u64).map(|t| t % 5 != 0 && t % 5 != 1).collect();
+        assert_eq!(fresh[1..], want[1..]);
+        assert_eq!(updates as usize, fresh.iter().filter(|&&f| f).count());
+        assert!(err < 1e-9, "a dropped reading corrupted the adapter: {err}");
     }
 
     #[test]

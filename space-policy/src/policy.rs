@@ -214,6 +214,17 @@ impl MlpPolicy {
                 features.len(),
             ));
         }
+        if let Some(i) = features.iter().position(|v| !v.is_finite()) {
+            let name = meta.features.names().get(i).map_or_else(
+                || format!("feature {i}"),
+                |n| format!("feature {i} (`{n}`)"),
+            );
+            return Err(Error::InvalidParameter {
+                name: "observation",
+                value: format!("{name} = {}", features[i]),
+                reason: "non-finite input: the policy does not act on it".into(),
+            });
+        }
         x.copy_from_slice(features);
         meta.obs_normalizer.normalize(x);
         if meta.mask_proprio {

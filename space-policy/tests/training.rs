@@ -270,14 +270,58 @@ fn corrupt_or_mismatched_checkpoints_are_reported_with_the_file() {
         "{err}"
     );
 
+    // a normaliser with zero spread (it would divide by zero)
+    let mut v: serde_json::Value = serde_json::from_str(&good_j).unwrap();
+    let std0 = zero_first_std(&mut v);
+    assert!(std0, "model.json has no normaliser std to damage");
+    std::fs::write(&json, serde_json::to_string(&v).unwrap()).unwrap();
+    let err = MlpPolicy::load(d).unwrap_err();
+    assert!(
+        matches!(err, Error::CorruptCheckpoint { .. }) && err.to_string().contains("std"),
+        "{err}"
+    );
+
     std::fs::write(&json, &good_j).unwrap();
-    MlpPolicy::load(d).unwrap();
+    let mut policy = MlpPolicy::load(d).unwrap();
+    // wrong input size and non-finite inputs are errors, not garbage actions
+    let dim = policy.meta().features.dim();
+    let mut chunk = vec![Action::default(); Policy::<Vec<f32>>::horizon(&policy)];
+    let err = policy.act(&vec![0.0f32; dim + 1], &mut chunk).unwrap_err();
+    assert!(
+        matches!(err, space_core::Error::ShapeMismatch { .. })
+            && err.to_string().contains(&dim.to_string()),
+        "{err}"
+    );
+    let mut obs = vec![0.0f32; dim];
+    obs[2] = f32::NAN;
+    let err = policy.act(&obs, &mut chunk).unwrap_err();
+    assert!(err.to_string().contains("feature 2"), "{err}");
+    obs[2] = 0.0;
+    policy.act(&obs, &mut chunk).unwrap();
+    assert!(chunk.iter().all(|a| a.motion.iter().all(|v| v.is_finite())));
     // no temporary files are left behind
     let names: Vec<String> = std::fs::read_dir(d)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+}
+
+/// Sets the first element of the first `"std"` array found to 0.
+fn zero_first_std(v: &mut serde_json::Value) -> bool {
+    match v {
+        serde_json::Value::Object(m) => {
+            if let Some(serde_json::Value::Array(a)) = m.get_mut("std") {
+                if let Some(x) = a.first_mut() {
+                    *x = serde_json::json!(0.0);
+                    return true;
+                }
+            }
+            m.values_mut().any(zero_first_std)
+        }
+        serde_json::Value::Array(a) => a.iter_mut().any(zero_first_std),
+        _ => false,
+    }
 }
 
 #[test]

@@ -18,13 +18,14 @@
 //! opening.
 
 use nalgebra::{SVector, UnitQuaternion, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use space_core::{Arm, ArmTick, CartesianDelta, CommandLimits, Pose, Vec6};
 
 use crate::controller::Controller;
+use crate::faults::{FaultEvent, FaultKind, FaultLog, FaultPlan};
 use crate::model::NominalModel;
 use crate::plant::{JointPlant, Payload};
 use crate::{Error, HardwareUnit, Result};
@@ -109,11 +110,33 @@ pub struct SimArm<const N: usize, P, C> {
     gripper_target: f64,
     ticks: u64,
     steps: u64,
-    /// Delayed joint readings (latency), oldest first; length = latency steps + 1.
+    /// Time stamp of `measured`, ns.
+    measured_ns: u64,
+    /// Ring of past joint readings (latency); `head` is the next slot to
+    /// write. Holds at least the unit's latency steps + 1 entries (more with
+    /// a latency-spike fault).
     history: Vec<(SVector<f64, N>, SVector<f64, N>)>,
     head: usize,
+    /// The unit's latency, physics steps.
+    latency_steps: usize,
     home: SVector<f64, N>,
+    faults: FaultPlan,
+    fault_rng: ChaCha8Rng,
+    fault_log: FaultLog,
+    /// Extra latency of the pose reading now, physics steps (a latency spike).
+    extra_latency_steps: usize,
+    /// The torque-limit fault's scale now (1 outside its window).
+    torque_scale: f64,
+    /// Whether a torque saturated at the reduced limit during this tick.
+    saturated: bool,
+    /// Plant time when the current grasp was first seen, s.
+    grasp_since: Option<f64>,
+    /// Whether the grasp-slip fault has fired this episode.
+    slipped: bool,
 }
+
+/// Salt of the fault RNG's seed (kept apart from the sensor-noise stream).
+const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
 
 impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
     /// A simulated arm at joint configuration `q0`, holding still.
@@ -157,13 +180,23 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
             unit,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             config,
+            fault_rng: ChaCha8Rng::seed_from_u64(config.seed ^ FAULT_SEED_SALT),
             measured: Pose::identity(),
+            measured_ns: 0,
             gripper_target: 0.0,
             ticks: 0,
             steps: 0,
             history: vec![(SVector::zeros(), SVector::zeros()); latency_steps + 1],
             head: 0,
+            latency_steps,
             home: *q0,
+            faults: FaultPlan::default(),
+            fault_log: FaultLog::with_capacity(),
+            extra_latency_steps: 0,
+            torque_scale: 1.0,
+            saturated: false,
+            grasp_since: None,
+            slipped: false,
         };
         arm.reset(q0)?;
         Ok(arm)
@@ -182,13 +215,56 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         self.steps = 0;
         self.gripper_target = 0.0;
         self.measured = self.sample_tcp();
+        self.measured_ns = (self.plant.time() * 1e9).round() as u64;
+        self.fault_log.clear();
+        self.extra_latency_steps = 0;
+        self.torque_scale = 1.0;
+        self.saturated = false;
+        self.grasp_since = None;
+        self.slipped = false;
         Ok(())
     }
 
-    /// Re-seed the sensor noise (a new rollout seed).
+    /// Re-seed the sensor noise (a new rollout seed) and the fault draws.
     pub fn reseed(&mut self, seed: u64) {
         self.config.seed = seed;
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.fault_rng = ChaCha8Rng::seed_from_u64(seed ^ FAULT_SEED_SALT);
+    }
+
+    /// Inject `plan`'s faults into every episode from now on (see
+    /// [`crate::faults`]); set it between episodes (the latency buffer is
+    /// refilled with the current reading). [`FaultPlan::default`] turns them
+    /// off.
+    pub fn set_faults(&mut self, plan: FaultPlan) -> Result<()> {
+        plan.check()?;
+        let extra = plan
+            .latency_spike
+            .map_or(0, |l| (l.extra_s / self.plant.dt()).round() as usize);
+        let len = self.latency_steps + extra + 1;
+        let now = (self.plant.q(), self.plant.qd());
+        self.history.clear();
+        self.history.resize(len, now);
+        self.head = 0;
+        self.faults = plan;
+        Ok(())
+    }
+
+    /// The fault plan in force.
+    pub fn faults(&self) -> &FaultPlan {
+        &self.faults
+    }
+
+    /// The faults injected since the last reset, in order (at most
+    /// [`crate::faults::MAX_FAULT_EVENTS`]; see
+    /// [`SimArm::fault_events_dropped`]).
+    pub fn fault_events(&self) -> &[FaultEvent] {
+        &self.fault_log.events
+    }
+
+    /// Fault events since the last reset beyond the logged ones.
+    pub fn fault_events_dropped(&self) -> u64 {
+        self.fault_log.dropped
     }
 
     /// The plant.
@@ -267,17 +343,92 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         truth.apply_delta(&CartesianDelta::new(dp, dr))
     }
 
+    /// The joint reading `delay` physics steps older than the last one
+    /// recorded (`delay` < the ring's length).
+    fn reading(&self, delay: usize) -> (SVector<f64, N>, SVector<f64, N>) {
+        let len = self.history.len();
+        self.history[(self.head + len - 1 - delay.min(len - 1)) % len]
+    }
+
     fn physics_step(&mut self) -> Result<()> {
         // Record the current reading, hand the controller the delayed one.
         let len = self.history.len();
         self.history[self.head] = (self.plant.q(), self.plant.qd());
         self.head = (self.head + 1) % len;
-        let (q_seen, qd_seen) = self.history[self.head % len];
+        let (q_seen, qd_seen) = self.reading(self.latency_steps);
         let dt = self.plant.dt();
-        let tau = self.controller.torque(&q_seen, &qd_seen, &self.model, dt);
+        let mut tau = self.controller.torque(&q_seen, &qd_seen, &self.model, dt);
+        if self.torque_scale < 1.0 {
+            let limit = self.model.effort_limits() * self.torque_scale;
+            for i in 0..N {
+                if tau[i].abs() > limit[i] {
+                    tau[i] = tau[i].clamp(-limit[i], limit[i]);
+                    self.saturated = true;
+                }
+            }
+        }
         self.plant.step(&tau)?;
         self.steps += 1;
         Ok(())
+    }
+
+    /// Switches the windowed faults on or off for the tick starting at
+    /// plant time `t` and fires the grasp slip when due.
+    fn apply_faults(&mut self, t: f64) {
+        let tick = self.ticks;
+        let dt = self.plant.dt();
+        let spike = self.faults.latency_spike.filter(|l| l.window.contains(t));
+        let extra = spike.map_or(0, |l| (l.extra_s / dt).round() as usize);
+        if extra > 0 && self.extra_latency_steps == 0 {
+            self.fault_log.push(tick, t, FaultKind::LatencySpike);
+        }
+        self.extra_latency_steps = extra;
+        let scale = self
+            .faults
+            .torque_limit
+            .filter(|l| l.window.contains(t))
+            .map_or(1.0, |l| l.scale);
+        if scale < 1.0 && self.torque_scale == 1.0 {
+            self.fault_log.push(tick, t, FaultKind::TorqueLimit);
+        }
+        self.torque_scale = scale;
+        if let Some(after) = self.faults.grasp_slip_after_s {
+            if self.plant.holds_object() {
+                let since = *self.grasp_since.get_or_insert(t);
+                if !self.slipped && t - since >= after && self.plant.slip_grasp() {
+                    self.slipped = true;
+                    self.fault_log.push(tick, t, FaultKind::GraspSlip);
+                }
+            } else {
+                self.grasp_since = None;
+            }
+        }
+    }
+
+    /// Takes the end-of-tick pose reading, or keeps the last one if the
+    /// sensor drops it.
+    fn measure(&mut self, t_start: f64) {
+        let f = self.faults;
+        let dropped = f.dropout.is_some_and(|w| w.contains(t_start))
+            | (f.dropout_prob > 0.0 && self.fault_rng.random::<f64>() < f.dropout_prob);
+        if dropped {
+            self.fault_log
+                .push(self.ticks, t_start, FaultKind::SensorDropout);
+            return;
+        }
+        if self.extra_latency_steps > 0 {
+            let delay = self.extra_latency_steps;
+            let (q, _) = self.reading(delay.saturating_sub(1));
+            let truth = self.model.tcp_pose(&q);
+            let dp = Vector3::from_fn(|_, _| self.noise_pos.sample(&mut self.rng));
+            let dr = Vector3::from_fn(|_, _| self.noise_rot.sample(&mut self.rng));
+            self.measured = truth.apply_delta(&CartesianDelta::new(dp, dr));
+            let taken = (self.plant.time() - delay as f64 * self.plant.dt()).max(0.0);
+            self.measured_ns = (taken * 1e9).round() as u64;
+        } else {
+            self.measured = self.sample_tcp();
+            self.measured_ns = (self.plant.time() * 1e9).round() as u64;
+        }
     }
 
     /// Physics steps from the episode start to the end of tick `k` (0-based).
@@ -302,7 +453,11 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
                 executed[2] = lin.z;
             }
         }
-        let (q_seen, _) = self.history[self.head];
+        let t_start = self.plant.time();
+        if !self.faults.is_empty() {
+            self.apply_faults(t_start);
+        }
+        let (q_seen, _) = self.reading(self.latency_steps);
         self.controller.set_target(&target, &q_seen, &self.model)?;
         self.gripper_target = if gripper_target.is_finite() {
             gripper_target.clamp(0.0, 1.0)
@@ -311,16 +466,21 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         };
         self.plant.set_gripper_target(self.gripper_target);
         let end = self.steps_until_tick_end(self.ticks);
+        self.saturated = false;
         while self.steps < end {
             self.physics_step()?;
         }
+        if self.saturated {
+            self.fault_log
+                .push(self.ticks, t_start, FaultKind::TorqueSaturated);
+        }
+        self.measure(t_start);
         self.ticks += 1;
-        self.measured = self.sample_tcp();
         Ok(ArmTick {
             executed,
             tcp_to_base: self.measured,
             gripper_width: self.gripper_width(),
-            timestamp_ns: (self.plant.time() * 1e9).round() as u64,
+            timestamp_ns: self.measured_ns,
         })
     }
 }

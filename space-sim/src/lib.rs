@@ -4,6 +4,7 @@ pub mod arm;
 pub mod controller;
 pub mod diffik_qp;
 mod error;
+pub mod faults;
 pub mod model;
 pub mod plant;
 pub mod rapier_plant;
@@ -13,5 +14,6 @@ pub mod tasks;
 pub mod unit;
 
 pub use error::{Error, Result};
+pub use faults::FaultPlan;
 pub use model::{ChainSpec, GripperInertia, NominalModel, RobotModel};
 pub use unit::HardwareUnit;

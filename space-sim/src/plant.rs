@@ -73,6 +73,17 @@ pub trait JointPlant<const N: usize> {
     fn gripper_width(&self) -> Option<f64> {
         None
     }
+    /// Whether the gripper holds an object (false where the plant does not
+    /// simulate grasps, the default).
+    fn holds_object(&self) -> bool {
+        false
+    }
+    /// Fault injection: the held object slips out of the fingers (see
+    /// [`crate::faults`]). Returns whether an object was held; the default
+    /// holds none.
+    fn slip_grasp(&mut self) -> bool {
+        false
+    }
 }
 
 /// The nominal model integrated directly (semi-implicit Euler on

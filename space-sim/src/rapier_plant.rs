@@ -699,6 +699,9 @@ pub(crate) struct Gripper {
     grasp: Option<Grasp>,
     /// Grasps made since the last reset.
     grasps: u32,
+    /// An object slipping out of the fingers (fault injection): its index
+    /// and the opening it was held at.
+    slipping: Option<(usize, f64)>,
 }
 
 impl Gripper {
@@ -738,6 +741,7 @@ impl Gripper {
         self.placed = self.max_width;
         self.grasp = None;
         self.grasps = 0;
+        self.slipping = None;
     }
 
     /// The joint position of a finger for opening `width`.
@@ -996,6 +1000,7 @@ pub(crate) fn build_gripper(
         placed: max_width,
         grasp: None,
         grasps: 0,
+        slipping: None,
     }))
 }
 
@@ -1062,6 +1067,16 @@ pub(crate) fn step_gripper(
     specs: &[BoxObject],
     dt: f64,
 ) {
+    if let Some((object, width)) = g.slipping {
+        // The fingers hold their opening and do not touch the slipping
+        // object until the gripper opens past it.
+        if g.target > width + g.config.release_margin {
+            g.slipping = None;
+            set_object_contacts_with_arm(world, objects[object], true);
+        } else {
+            return;
+        }
+    }
     let World {
         bodies,
         colliders,
@@ -1120,6 +1135,24 @@ pub(crate) fn step_gripper(
     if (g.width - g.placed).abs() > 1e-7 {
         place_fingers(g, g.width, colliders);
         g.placed = g.width;
+    }
+}
+
+/// Turns the contacts between a free object and the arm (hand and fingers
+/// included) on or off; its contacts with the table, fixtures and other
+/// objects stay on.
+fn set_object_contacts_with_arm(world: &mut World, object: RigidBodyHandle, on: bool) {
+    let filter = if on { Group::ALL } else { !G_ARM };
+    let World {
+        bodies, colliders, ..
+    } = world;
+    let Some(rb) = bodies.get(object) else {
+        return;
+    };
+    for c in rb.colliders() {
+        if let Some(col) = colliders.get_mut(*c) {
+            col.set_collision_groups(groups(G_OBJECT, filter));
+        }
     }
 }
 
@@ -2078,5 +2111,25 @@ impl<const N: usize> JointPlant<N> for RapierPlant<N> {
     /// width while grasping).
     fn gripper_width(&self) -> Option<f64> {
         self.gripper.as_ref().map(|g| g.width)
+    }
+
+    fn holds_object(&self) -> bool {
+        self.grasped_object().is_some()
+    }
+
+    /// Removes the grasp joint and lets the held object fall out of the
+    /// fingers: they hold their opening and do not touch it until the
+    /// gripper opens past it (so it cannot be re-grasped before that).
+    fn slip_grasp(&mut self) -> bool {
+        let Some(g) = self.gripper.as_mut() else {
+            return false;
+        };
+        let Some(held) = g.grasp.take() else {
+            return false;
+        };
+        self.world.impulse_joints.remove(held.joint, true);
+        g.slipping = Some((held.object, held.width));
+        set_object_contacts_with_arm(&mut self.world, self.objects[held.object], false);
+        true
     }
 }

@@ -91,6 +91,12 @@ impl<const N: usize> JointPlant<N> for AnyPlant<N> {
     fn gripper_width(&self) -> Option<f64> {
         self.inner().gripper_width()
     }
+    fn holds_object(&self) -> bool {
+        self.inner().holds_object()
+    }
+    fn slip_grasp(&mut self) -> bool {
+        self.inner_mut().slip_grasp()
+    }
 }
 
 /// Everything that defines one simulated arm setting.

@@ -5,7 +5,7 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use mcap::records::{op, Record};
+use mcap::records::op;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::McapError;
 
@@ -61,6 +61,8 @@ struct State {
     pending: Option<(u64, Vec<Step>)>,
     /// Capacity to reserve for the next episode's steps.
     last_len: usize,
+    /// Ids of the complete episodes so far → their number in the file.
+    ids: HashMap<u64, usize>,
     /// Complete episodes returned so far.
     complete: usize,
     /// Whether any record after the start magic was read.
@@ -78,7 +80,9 @@ struct State {
 /// use space_core::dataset::{write_episodes, Episode, EpisodeReader};
 /// let dir = tempfile::tempdir().unwrap();
 /// let path = dir.path().join("d.mcap");
-/// write_episodes(&path, &[Episode::default(), Episode::default()]).unwrap();
+/// let mut second = Episode::default();
+/// second.meta.episode_id = 1; // ids are unique within a file
+/// write_episodes(&path, &[Episode::default(), second]).unwrap();
 /// let n = EpisodeReader::open(&path).unwrap().map(|e| e.unwrap()).count();
 /// assert_eq!(n, 2);
 /// ```
@@ -130,11 +134,30 @@ impl EpisodeReader {
         Self::from_source(path, Box::new(file), file_len)
     }
 
-    /// A reader over bytes already in memory, reporting errors under `path`.
-    #[cfg(test)]
-    pub(crate) fn from_bytes(path: PathBuf, bytes: Vec<u8>) -> Result<Self> {
+    /// A reader over a dataset already in memory (received over the network,
+    /// embedded, or read by other means), reporting errors under `name`.
+    /// Fails only if `bytes` is empty; damage is reported by the iterator,
+    /// exactly as for [`EpisodeReader::open`].
+    ///
+    /// ```
+    /// use space_core::dataset::{write_episodes, Episode, EpisodeReader};
+    /// let dir = tempfile::tempdir().unwrap();
+    /// let path = dir.path().join("d.mcap");
+    /// write_episodes(&path, &[Episode::default()]).unwrap();
+    /// let bytes = std::fs::read(&path).unwrap();
+    /// let reader = EpisodeReader::from_bytes("received.mcap", bytes).unwrap();
+    /// assert_eq!(reader.map(|e| e.unwrap()).count(), 1);
+    /// // Damage is reported under the given name.
+    /// let err = EpisodeReader::from_bytes("junk.mcap", b"junk".to_vec())
+    ///     .unwrap()
+    ///     .next()
+    ///     .unwrap()
+    ///     .unwrap_err();
+    /// assert!(err.to_string().contains("junk.mcap"));
+    /// ```
+    pub fn from_bytes(name: impl Into<PathBuf>, bytes: Vec<u8>) -> Result<Self> {
         let len = bytes.len() as u64;
-        Self::from_source(path, Box::new(std::io::Cursor::new(bytes)), len)
+        Self::from_source(name.into(), Box::new(std::io::Cursor::new(bytes)), len)
     }
 
     fn from_source(path: PathBuf, source: Box<dyn Read + Send>, file_len: u64) -> Result<Self> {
@@ -165,6 +188,7 @@ impl EpisodeReader {
                 last_len: 0,
                 complete: 0,
                 seen_record: false,
+                ids: HashMap::new(),
             },
             done: false,
         })
@@ -248,32 +272,107 @@ impl EpisodeReader {
     }
 }
 
+/// The fields of a schema or channel record that this reader uses.
+#[derive(Debug, PartialEq)]
+enum Definition<'a> {
+    Schema {
+        id: u16,
+        name: &'a str,
+        encoding: &'a str,
+    },
+    Channel(ChannelDef<'a>),
+}
+
+/// A channel record's fields (its metadata is checked but not kept).
+#[derive(Debug, PartialEq)]
+struct ChannelDef<'a> {
+    id: u16,
+    schema_id: u16,
+    topic: &'a str,
+    message_encoding: &'a str,
+}
+
+/// Parses a schema or channel record, checking every length prefix against
+/// the record before using it. (`mcap::parse_record` reserves whatever a
+/// string's length prefix says first, so a corrupt prefix in a few-byte
+/// record could make it allocate gigabytes.) Borrows from `data`; allocates
+/// nothing.
+fn parse_schema_or_channel(opcode: u8, data: &[u8]) -> std::result::Result<Definition<'_>, String> {
+    struct Fields<'a>(&'a [u8]);
+    impl<'a> Fields<'a> {
+        fn take(&mut self, n: usize, what: &str) -> std::result::Result<&'a [u8], String> {
+            if n > self.0.len() {
+                return Err(format!(
+                    "{what} needs {n} bytes but the record has {} left",
+                    self.0.len()
+                ));
+            }
+            let (head, rest) = self.0.split_at(n);
+            self.0 = rest;
+            Ok(head)
+        }
+        fn u16(&mut self, what: &str) -> std::result::Result<u16, String> {
+            let b = self.take(2, what)?;
+            Ok(u16::from_le_bytes([b[0], b[1]]))
+        }
+        /// A `uint32` length and that many bytes.
+        fn prefixed(&mut self, what: &str) -> std::result::Result<&'a [u8], String> {
+            let b = self.take(4, what)?;
+            let len = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            self.take(usize::try_from(len).unwrap_or(usize::MAX), what)
+        }
+        fn string(&mut self, what: &str) -> std::result::Result<&'a str, String> {
+            std::str::from_utf8(self.prefixed(what)?).map_err(|e| format!("{what}: {e}"))
+        }
+    }
+    let mut f = Fields(data);
+    if opcode == op::SCHEMA {
+        let id = f.u16("schema id")?;
+        let name = f.string("schema name")?;
+        let encoding = f.string("schema encoding")?;
+        f.prefixed("schema data")?;
+        return Ok(Definition::Schema { id, name, encoding });
+    }
+    let id = f.u16("channel id")?;
+    let schema_id = f.u16("channel schema id")?;
+    let topic = f.string("channel topic")?;
+    let message_encoding = f.string("channel message encoding")?;
+    let mut metadata = Fields(f.prefixed("channel metadata")?);
+    while !metadata.0.is_empty() {
+        metadata.string("channel metadata key")?;
+        metadata.string("channel metadata value")?;
+    }
+    Ok(Definition::Channel(ChannelDef {
+        id,
+        schema_id,
+        topic,
+        message_encoding,
+    }))
+}
+
 impl State {
     fn record(&mut self, opcode: u8, data: &[u8]) -> std::result::Result<Option<Episode>, String> {
         self.seen_record = true;
         match opcode {
             op::MESSAGE => self.message(data),
             op::SCHEMA | op::CHANNEL => {
-                let rec = mcap::parse_record(opcode, data)
+                let rec = parse_schema_or_channel(opcode, data)
                     .map_err(|e| format!("unreadable schema or channel record: {e}"))?;
                 match rec {
-                    Record::Schema { header, .. } => {
-                        let kind = match header.name.as_str() {
-                            STEP_SCHEMA_NAME if header.encoding == "ros2msg" => SchemaKind::Step,
-                            EPISODE_SCHEMA_NAME if header.encoding == "jsonschema" => {
-                                SchemaKind::Episode
-                            }
+                    Definition::Schema { id, name, encoding } => {
+                        let kind = match name {
+                            STEP_SCHEMA_NAME if encoding == "ros2msg" => SchemaKind::Step,
+                            EPISODE_SCHEMA_NAME if encoding == "jsonschema" => SchemaKind::Episode,
                             STEP_SCHEMA_NAME | EPISODE_SCHEMA_NAME => {
                                 return Err(format!(
-                                    "schema {} has unsupported encoding `{}`",
-                                    header.name, header.encoding
+                                    "schema {name} has unsupported encoding `{encoding}`"
                                 ))
                             }
                             _ => SchemaKind::Other,
                         };
-                        self.schemas.insert(header.id, kind);
+                        self.schemas.insert(id, kind);
                     }
-                    Record::Channel(c) => {
+                    Definition::Channel(c) => {
                         let schema = if c.schema_id == 0 {
                             SchemaKind::Other
                         } else {
@@ -284,7 +383,7 @@ impl State {
                                 )
                             })?
                         };
-                        let kind = match (schema, c.message_encoding.as_str()) {
+                        let kind = match (schema, c.message_encoding) {
                             (SchemaKind::Step, "cdr") => ChannelKind::Step,
                             (SchemaKind::Episode, "json") => ChannelKind::Episode,
                             (SchemaKind::Other, _) => ChannelKind::Other,
@@ -301,7 +400,6 @@ impl State {
                         }
                         self.channels[id] = kind;
                     }
-                    _ => {}
                 }
                 Ok(None)
             }
@@ -395,6 +493,12 @@ impl State {
                         "episode {id} has {} steps but its completion message says {}",
                         steps.len(),
                         msg.step_count
+                    ));
+                }
+                if let Some(first) = self.ids.insert(id, self.complete) {
+                    return Err(format!(
+                        "episode id {id} appears twice (episodes number {first} and {} of the file); ids must be unique",
+                        self.complete
                     ));
                 }
                 self.last_len = steps.len();
@@ -496,4 +600,81 @@ pub(crate) fn collect_partial(reader: Result<EpisodeReader>) -> Result<PartialRe
         episodes,
         error: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mcap::records::Record;
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut v = (s.len() as u32).to_le_bytes().to_vec();
+        v.extend_from_slice(s.as_bytes());
+        v
+    }
+
+    #[test]
+    fn schema_and_channel_records_parse_like_mcap() {
+        let mut schema = 7u16.to_le_bytes().to_vec();
+        for s in ["space_rs_msgs/msg/Step", "ros2msg", "float64 x"] {
+            schema.extend(string(s));
+        }
+        let parsed = parse_schema_or_channel(op::SCHEMA, &schema).unwrap();
+        let Ok(Record::Schema { header, .. }) = mcap::parse_record(op::SCHEMA, &schema) else {
+            panic!("mcap does not parse the test schema");
+        };
+        let expected = Definition::Schema {
+            id: header.id,
+            name: &header.name,
+            encoding: &header.encoding,
+        };
+        assert_eq!(parsed, expected);
+
+        let mut channel = [3u16.to_le_bytes(), 7u16.to_le_bytes()].concat();
+        channel.extend(string("/step"));
+        channel.extend(string("cdr"));
+        let map = [string("k"), string("v"), string("k2"), string("")].concat();
+        channel.extend((map.len() as u32).to_le_bytes());
+        channel.extend(map);
+        let parsed = parse_schema_or_channel(op::CHANNEL, &channel).unwrap();
+        let Ok(Record::Channel(c)) = mcap::parse_record(op::CHANNEL, &channel) else {
+            panic!("mcap does not parse the test channel");
+        };
+        let expected = Definition::Channel(ChannelDef {
+            id: c.id,
+            schema_id: c.schema_id,
+            topic: &c.topic,
+            message_encoding: &c.message_encoding,
+        });
+        assert_eq!(parsed, expected);
+
+        // Every truncation is an error, never a panic.
+        for n in 0..schema.len() {
+            assert!(parse_schema_or_channel(op::SCHEMA, &schema[..n]).is_err());
+        }
+        for n in 0..channel.len() {
+            assert!(parse_schema_or_channel(op::CHANNEL, &channel[..n]).is_err());
+        }
+    }
+
+    /// Found by the `mcap_reader` fuzzer: a schema name whose length prefix
+    /// says 1.9 GB, in a record of a few bytes, made `mcap::parse_record`
+    /// reserve 1.9 GB. The length is now checked against the record first.
+    #[test]
+    fn absurd_string_length_is_an_error_not_an_allocation() {
+        let mut schema = 1u16.to_le_bytes().to_vec();
+        schema.extend(1_918_989_344u32.to_le_bytes());
+        schema.extend_from_slice(b"abcd");
+        let err = parse_schema_or_channel(op::SCHEMA, &schema).unwrap_err();
+        assert!(err.contains("schema name needs 1918989344 bytes"), "{err}");
+
+        let mut channel = [1u16.to_le_bytes(), 0u16.to_le_bytes()].concat();
+        channel.extend(string("/t"));
+        channel.extend(string("cdr"));
+        let map = [u32::MAX.to_le_bytes().to_vec(), b"key".to_vec()].concat();
+        channel.extend((map.len() as u32).to_le_bytes());
+        channel.extend(map);
+        let err = parse_schema_or_channel(op::CHANNEL, &channel).unwrap_err();
+        assert!(err.contains("channel metadata key needs"), "{err}");
+    }
 }

@@ -220,7 +220,13 @@ fn round_trip_every_field_bit_exact() {
         robot_episode(&mut rng, 0, 40, 20),
         robot_episode(&mut rng, 1, 5, 0),
         hand_held_episode(&mut rng, 2, 30),
-        Episode::new(EpisodeMeta::default(), Vec::new()),
+        Episode::new(
+            EpisodeMeta {
+                episode_id: 3,
+                ..EpisodeMeta::default()
+            },
+            Vec::new(),
+        ),
     ];
     // Awkward f64s travel bit for bit: -0, subnormals, extremes, NaN payloads,
     // infinities, and a quaternion that is not quite unit.
@@ -697,6 +703,156 @@ fn empty_and_foreign_files_give_clear_errors() {
     assert_eq!(read_episodes_partial(&good).unwrap().episodes.len(), 4);
 }
 
+#[test]
+fn truncated_at_every_byte_of_a_small_file() {
+    // Two tiny episodes: every prefix of the file, not a sample of them.
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let eps = vec![
+        robot_episode(&mut rng, 0, 2, 1),
+        hand_held_episode(&mut rng, 1, 1),
+    ];
+    let dir = temp();
+    let full = dir.path().join("small.mcap");
+    write_episodes(&full, &eps).unwrap();
+    let bytes = std::fs::read(&full).unwrap();
+    let (ends, _) = layout(&bytes);
+    let name = dir.path().join("cut.mcap");
+    for len in 0..bytes.len() {
+        let partial = match EpisodeReader::from_bytes(name.clone(), bytes[..len].to_vec()) {
+            Ok(r) => reader::collect_partial(Ok(r)).unwrap(),
+            Err(e) => {
+                assert_eq!(len, 0, "only an empty file fails to open: {e}");
+                continue;
+            }
+        };
+        let want = ends.iter().filter(|&&e| e <= len).count();
+        assert_eq!(
+            partial.episodes.len(),
+            want,
+            "cut at {len} of {}",
+            bytes.len()
+        );
+        assert_episodes_bits_eq(&partial.episodes, &eps[..want]);
+        assert_names_file(partial.error.as_ref().expect("damage reported"), &name);
+    }
+    assert_eq!(partial_from_bytes(&name, &bytes).episodes.len(), 2);
+}
+
+#[test]
+fn duplicate_episode_ids_are_refused_on_write_and_damage_on_read() {
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let a = robot_episode(&mut rng, 5, 3, 2);
+    let dir = temp();
+    let path = dir.path().join("dup.mcap");
+    let mut w = DatasetWriter::create(&path).unwrap();
+    w.write_episode(&a).unwrap();
+    let e = w.write_episode(&a).unwrap_err();
+    assert!(
+        e.to_string().contains("episode 5 is already in this file"),
+        "{e}"
+    );
+    // The refused episode left nothing behind.
+    w.finish().unwrap();
+    assert_episodes_bits_eq(&read_episodes(&path).unwrap(), std::slice::from_ref(&a));
+
+    // A file from elsewhere with a repeated id keeps the episodes before it.
+    raw_file(&path, |w, s, e| {
+        put_step(w, s, 0, 7);
+        put_end(w, e, 0, 7, 1);
+        put_step(w, s, 0, 8);
+        put_end(w, e, 1, 8, 1);
+        put_step(w, s, 0, 7);
+        put_end(w, e, 2, 7, 1);
+    });
+    let p = read_episodes_partial(&path).unwrap();
+    assert_eq!(p.episodes.len(), 2);
+    let err = p.error.unwrap();
+    assert_names_file(&err, &path);
+    assert!(
+        err.to_string()
+            .contains("episode id 7 appears twice (episodes number 0 and 2"),
+        "{err}"
+    );
+}
+
+#[test]
+fn wrong_schemas_and_encodings_are_named() {
+    let dir = temp();
+    let path = dir.path().join("schema.mcap");
+    type Make = fn(&mut mcap::Writer<std::fs::File>);
+    let cases: Vec<(&str, Make)> = vec![
+        ("unsupported encoding `jsonschema`", |w| {
+            w.add_schema(STEP_SCHEMA_NAME, "jsonschema", b"{}").unwrap();
+        }),
+        ("unsupported message encoding `json`", |w| {
+            let s = w
+                .add_schema(STEP_SCHEMA_NAME, "ros2msg", STEP_SCHEMA.as_bytes())
+                .unwrap();
+            let c = w
+                .add_channel(s, STEP_TOPIC, "json", &BTreeMap::new())
+                .unwrap();
+            put(w, c, 0, b"{}");
+        }),
+        (
+            // A step message whose bytes follow another schema.
+            "undecodable step message",
+            |w| {
+                let s = w
+                    .add_schema(STEP_SCHEMA_NAME, "ros2msg", STEP_SCHEMA.as_bytes())
+                    .unwrap();
+                let c = w
+                    .add_channel(s, STEP_TOPIC, "cdr", &BTreeMap::new())
+                    .unwrap();
+                put(w, c, 0, &[0, 1, 0, 0, 0x42, 0x42]);
+            },
+        ),
+    ];
+    for (want, make) in cases {
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .create(std::fs::File::create(&path).unwrap())
+            .unwrap();
+        make(&mut w);
+        w.finish().unwrap();
+        let p = read_episodes_partial(&path).unwrap();
+        let err = p.error.unwrap_or_else(|| panic!("{want}: read cleanly"));
+        assert_names_file(&err, &path);
+        assert!(err.to_string().contains(want), "{err} lacks {want:?}");
+    }
+    // A foreign MCAP file (other schemas only) reads as zero episodes, cleanly.
+    let mut w = mcap::WriteOptions::new()
+        .create(std::fs::File::create(&path).unwrap())
+        .unwrap();
+    let s = w
+        .add_schema("tf2_msgs/msg/TFMessage", "ros2msg", b"x")
+        .unwrap();
+    let c = w.add_channel(s, "/tf", "cdr", &BTreeMap::new()).unwrap();
+    put(&mut w, c, 0, &[0, 1, 0, 0]);
+    w.finish().unwrap();
+    assert!(read_episodes(&path).unwrap().is_empty());
+}
+
+#[test]
+fn a_file_still_being_written_gives_its_flushed_episodes() {
+    let eps = small_dataset();
+    let dir = temp();
+    let path = dir.path().join("live.mcap");
+    let mut w = DatasetWriter::create(&path).unwrap();
+    let live = || dir.path().join(&dir_names(dir.path())[0]);
+    // Nothing written yet: no complete episode, a clear error.
+    let p = read_episodes_partial(live()).unwrap();
+    assert!(p.episodes.is_empty() && p.error.is_some());
+    for k in 1..=2 {
+        w.write_episode(&eps[k - 1]).unwrap();
+        let p = read_episodes_partial(live()).unwrap();
+        assert_episodes_bits_eq(&p.episodes, &eps[..k]);
+        let err = p.error.expect("an unfinished file is incomplete");
+        assert!(err.to_string().contains("truncated"), "{err}");
+    }
+    w.finish().unwrap();
+    assert_episodes_bits_eq(&read_episodes(&path).unwrap(), &eps[..2]);
+}
+
 // ---------------------------------------------------------------- atomicity and validation
 
 fn dir_names(dir: &Path) -> Vec<String> {
@@ -781,6 +937,7 @@ fn invalid_episodes_are_rejected_before_writing() {
     // Absent joints are fine even with names; the writer is still usable and
     // the rejected episodes left nothing behind.
     let mut ok = good.clone();
+    ok.meta.episode_id = 1;
     ok.steps.iter_mut().for_each(|s| s.joint_positions.clear());
     w.write_episode(&good).unwrap();
     w.write_episode(&ok).unwrap();

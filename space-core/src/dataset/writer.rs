@@ -74,6 +74,8 @@ pub struct DatasetWriter {
     step_buf: Vec<u8>,
     pose_buf: Vec<u8>,
     episodes: u64,
+    /// Ids of the episodes written so far (they must be unique in a file).
+    ids: std::collections::HashSet<u64>,
     failed: bool,
 }
 
@@ -140,6 +142,7 @@ impl DatasetWriter {
             step_buf: Vec::with_capacity(1024),
             pose_buf: Vec::with_capacity(128),
             episodes: 0,
+            ids: std::collections::HashSet::new(),
             failed: false,
         };
         // From here on, dropping `this` on an error removes the temporary file.
@@ -212,6 +215,11 @@ impl DatasetWriter {
     fn validate(&self, ep: &Episode) -> Result<()> {
         let m = &ep.meta;
         let id = m.episode_id;
+        if self.ids.contains(&id) {
+            return Err(self.invalid(format!(
+                "episode {id} is already in this file (episode ids must be unique in a dataset)"
+            )));
+        }
         if !m.control_rate_hz.is_finite() {
             return Err(self.invalid(format!(
                 "episode {id}: control_rate_hz is {} (JSON metadata needs finite numbers)",
@@ -323,6 +331,7 @@ impl DatasetWriter {
         // buffers; `finish` syncs).
         w.flush().map_err(err)?;
         self.episodes += 1;
+        self.ids.insert(id);
         Ok(())
     }
 

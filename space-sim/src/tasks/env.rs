@@ -11,6 +11,7 @@ use space_core::{Arm, ArmTick, CommandLimits, Pose, Vec6};
 use super::{Layout, Task, TaskObs};
 use crate::arm::SimArm;
 use crate::controller::{AnyController, Controller};
+use crate::faults::{FaultEvent, FaultPlan};
 use crate::plant::JointPlant;
 use crate::rapier_plant::RapierPlant;
 use crate::robots::{self, AnyPlant, ArmSpec, Fr3Arm, Ur5Arm};
@@ -108,6 +109,24 @@ pub trait Embodiment: Arm {
     fn finger_width(&self) -> f64;
     /// Metadata for recorded episodes.
     fn info(&self) -> EmbodimentInfo;
+    /// Inject `plan`'s faults from the next episode on (see
+    /// [`crate::faults`]). The default, for embodiments that simulate no
+    /// faults, accepts only the empty plan.
+    fn set_faults(&mut self, plan: FaultPlan) -> Result<()> {
+        if plan.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::InvalidParameter {
+                name: "faults",
+                value: format!("{plan:?}"),
+                reason: "this embodiment simulates no faults".into(),
+            })
+        }
+    }
+    /// The faults injected since the last reset (none by default).
+    fn fault_events(&self) -> &[FaultEvent] {
+        &[]
+    }
 }
 
 impl<const N: usize> Embodiment for SimArm<N, AnyPlant<N>, AnyController<N>> {
@@ -185,6 +204,14 @@ impl<const N: usize> Embodiment for SimArm<N, AnyPlant<N>, AnyController<N>> {
             source: SourceKind::Robot,
             extra,
         }
+    }
+
+    fn set_faults(&mut self, plan: FaultPlan) -> Result<()> {
+        SimArm::set_faults(self, plan)
+    }
+
+    fn fault_events(&self) -> &[FaultEvent] {
+        SimArm::fault_events(self)
     }
 }
 

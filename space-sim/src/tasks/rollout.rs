@@ -14,6 +14,7 @@ use space_core::exec::Executor;
 use space_core::Policy;
 
 use super::{Embodiment, Layout, TaskEnv, TaskObs};
+use crate::faults::FaultEvent;
 use crate::Result;
 
 /// How a rollout ended.
@@ -56,6 +57,17 @@ pub struct RolloutOutcome {
     pub bias_trace: Vec<[f64; 6]>,
     /// Gripper target after every tick, [0, 1] (empty unless tracing).
     pub gripper_trace: Vec<f64>,
+    /// The faults injected into this rollout (see [`crate::faults`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultEvent>,
+    /// Ticks whose pose reading was missing or irregular, so the adapter
+    /// did not learn from them ([`space_core::exec::TickReport::fresh`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub stale_ticks: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Rollout options.
@@ -97,10 +109,13 @@ where
     let mut end = RolloutEnd::TimeLimit;
     let deltas = exec.mode() != space_core::exec::ExecMode::Command;
     let (mut err_sum, mut err_n) = (0.0, 0usize);
+    let mut stale_ticks = 0;
     while !env.done() {
         match exec.tick(env, policy) {
             Ok(report) => {
-                if deltas {
+                if !report.fresh {
+                    stale_ticks += 1;
+                } else if deltas {
                     let e = report.delta_obs.fixed_rows::<3>(0) - report.action.fixed_rows::<3>(0);
                     err_sum += e.norm() * 1e3;
                     err_n += 1;
@@ -144,6 +159,8 @@ where
         tracking_error_mm: (err_n > 0).then(|| err_sum / err_n as f64),
         bias_trace,
         gripper_trace,
+        faults: env.embodiment().fault_events().to_vec(),
+        stale_ticks,
     })
 }
 
@@ -287,6 +304,8 @@ mod tests {
             tracking_error_mm: None,
             bias_trace: vec![],
             gripper_trace: vec![],
+            faults: vec![],
+            stale_ticks: 0,
         };
         assert_eq!(median_completion_s(&[o(None)]), None);
         assert_eq!(
