@@ -14,8 +14,9 @@
 //!
 //! Before criterion runs, a counting allocator reports heap allocations per
 //! step and a plain loop reports the CPU time of one simulated second (1000
-//! steps, median of 5) per case, against MuJoCo's ≈ 5.7 ms for a comparable
-//! FR3 + table + box scene on this class of machine.
+//! steps, median of 5) per case. MuJoCo on the same scene (built from the same
+//! URDF) is measured in the same run by `bench/anchors.sh`; the comparison is
+//! in BENCHMARKS.md.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
@@ -57,8 +58,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// MuJoCo's CPU time per simulated second on a comparable scene, ms.
-const MUJOCO_MS_PER_SIM_SECOND: f64 = 5.7;
 
 const HOME: [f64; 7] = [
     0.0,
@@ -154,10 +153,9 @@ fn report_sim_second() {
         let steps = (seconds * 1000) as f64;
         eprintln!(
             "physics_step {name:>20}: {median:.2} ms CPU per simulated second (median of \
-             {seconds}; min {:.2}), {:.2}× MuJoCo's {MUJOCO_MS_PER_SIM_SECOND} ms; \
+             {seconds}; min {:.2}); \
              {:.1} heap allocs ({:.0} B) per step; {} contact points; box z {:.4} m",
             per_second[0],
-            median / MUJOCO_MS_PER_SIM_SECOND,
             (a1 - a0) as f64 / steps,
             (b1 - b0) as f64 / steps,
             s.plant.contact_count(),
