@@ -303,7 +303,10 @@ impl LeastSquares {
     ///
     /// Errors: fewer than 7 finite pairs ([`Error::TooFewPairs`]); with
     /// `ridge == 0`, delta data that leaves a direction unexcited
-    /// ([`Error::RankDeficient`], naming the directions).
+    /// ([`Error::RankDeficient`], naming the directions); pairs or a ridge
+    /// term so extreme that the fit overflows (e.g. a subnormal ridge on an
+    /// unexcited direction), leaving `W`, `b` or the information inverse
+    /// non-finite ([`Error::NonFinite`]).
     pub fn fit(&self, ridge: f64) -> Result<CalibrationFit> {
         const NEEDED: usize = 7;
         if self.n < NEEDED {
@@ -370,6 +373,12 @@ impl LeastSquares {
             .fixed_view_mut::<1, 6>(6, 0)
             .copy_from(&(-m.transpose()));
         info_inv[(6, 6)] = 1.0 / n + self.mean_x.dot(&m);
+        let finite = w.iter().chain(b.iter()).chain(info_inv.iter());
+        if !finite.copied().all(f64::is_finite) {
+            return Err(Error::NonFinite {
+                what: "calibration fit (the pairs or the ridge term overflow it)",
+            });
+        }
         let mut excitation = eig.eigenvalues / n;
         excitation.as_mut_slice().sort_by(f64::total_cmp);
         Ok(CalibrationFit {
@@ -515,8 +524,9 @@ impl ActionAdapter {
     /// `delta_obs = p_{t+1} ⊖ p_t` and the command the arm *executed*.
     ///
     /// Skips (and counts) non-finite or outlier inputs; an update whose error
-    /// is non-finite or absurdly large (> 1e100) is not applied and is counted
-    /// as rolled back, so `W` and `b` stay finite under any input.
+    /// is non-finite or absurdly large (> 1e100), or whose new `W`, `b` or
+    /// RLS covariance would not be finite, is not applied and is counted as
+    /// rolled back, so `W` and `b` stay finite under any input.
     #[inline]
     pub fn observe(&mut self, delta_obs: &Vec6, executed: &Vec6) -> ObserveOutcome {
         let params = self.params.get();
@@ -550,16 +560,20 @@ impl ActionAdapter {
             self.stats.rolled_back += 1;
             return ObserveOutcome::RolledBack;
         }
+        // The update is computed on copies and committed only if all of it
+        // is finite: a huge gain (e.g. RLS with a tiny forgetting factor)
+        // must not overflow `W`, `b` or `P`.
+        let (mut w, mut b, mut p) = (self.w, self.b, self.p);
         match update {
             UpdateRule::Frozen => return ObserveOutcome::Frozen,
             UpdateRule::Lms { mu } => {
-                self.w.ger(-mu, &e, delta_obs, 1.0);
-                self.b.axpy(-mu, &e, 1.0);
+                w.ger(-mu, &e, delta_obs, 1.0);
+                b.axpy(-mu, &e, 1.0);
             }
             UpdateRule::Nlms { mu, eps } => {
                 let k = mu / (eps + n_obs + 1.0);
-                self.w.ger(-k, &e, delta_obs, 1.0);
-                self.b.axpy(-k, &e, 1.0);
+                w.ger(-k, &e, delta_obs, 1.0);
+                b.axpy(-k, &e, 1.0);
             }
             UpdateRule::Rls {
                 forgetting,
@@ -575,7 +589,7 @@ impl ActionAdapter {
                     delta_obs[5],
                     1.0,
                 ]);
-                let px = self.p * x;
+                let px = p * x;
                 let denom = forgetting + x.dot(&px);
                 if !(denom.is_finite() && denom > 0.0) {
                     self.stats.rolled_back += 1;
@@ -583,17 +597,23 @@ impl ActionAdapter {
                 }
                 let k = px / denom;
                 // Θ = [W b] ← Θ − e kᵀ
-                self.w.ger(-1.0, &e, &k.fixed_rows::<6>(0), 1.0);
-                self.b.axpy(-k[6], &e, 1.0);
+                w.ger(-1.0, &e, &k.fixed_rows::<6>(0), 1.0);
+                b.axpy(-k[6], &e, 1.0);
                 // P ← (P − k (P x)ᵀ) / λ, kept symmetric; bounded trace.
-                self.p.ger(-1.0, &k, &px, 1.0);
-                self.p = (self.p + self.p.transpose()) * (0.5 / forgetting);
-                let tr = self.p.trace();
+                p.ger(-1.0, &k, &px, 1.0);
+                p = (p + p.transpose()) * (0.5 / forgetting);
+                let tr = p.trace();
                 if tr > max_covariance_trace {
-                    self.p *= max_covariance_trace / tr;
+                    p *= max_covariance_trace / tr;
                 }
             }
         }
+        let finite = w.iter().chain(b.iter()).chain(p.iter());
+        if !finite.copied().all(f64::is_finite) {
+            self.stats.rolled_back += 1;
+            return ObserveOutcome::RolledBack;
+        }
+        (self.w, self.b, self.p) = (w, b, p);
         self.stats.updates += 1;
         ObserveOutcome::Updated
     }
@@ -872,6 +892,43 @@ mod tests {
         assert!(fit.w[(1, 1)].abs() < 1e-9);
     }
 
+    /// Found by the `adapter_update` fuzzer: a subnormal ridge term (valid:
+    /// finite and >= 0) on unexcited data gave `1 / (ridge · n) = inf` and a
+    /// NaN `W`, returned as a successful fit.
+    #[test]
+    fn fit_that_overflows_is_an_error() {
+        let mut ls = LeastSquares::new();
+        for _ in 0..35 {
+            ls.push(&Vec6::zeros(), &Vec6::zeros());
+        }
+        let ridge = f64::from_bits(0x100); // ≈ 1.3e-321
+        assert!(matches!(ls.fit(ridge), Err(Error::NonFinite { .. })));
+        // A normal ridge still fits such data (to W = 0).
+        assert_eq!(ls.fit(1e-9).unwrap().w, Mat6::zeros());
+        // Huge (finite) pairs: an error or a finite fit, never a non-finite one.
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        for (lin, gain) in [
+            (1e-150, 1e300),
+            (1e150, 1e150),
+            (1e-300, 1e10),
+            (1.0, 1e308),
+        ] {
+            let mut ls = LeastSquares::new();
+            for _ in 0..20 {
+                let d = rand_vec6(&mut rng, lin, lin);
+                ls.push(&d, &(d * gain));
+            }
+            if let Ok(fit) = ls.fit(0.0) {
+                let all = fit
+                    .w
+                    .iter()
+                    .chain(fit.b.iter())
+                    .chain(fit.information_inverse.iter());
+                assert!(all.copied().all(f64::is_finite), "{lin} {gain}: {}", fit.w);
+            }
+        }
+    }
+
     #[test]
     fn fit_all_zero_and_duplicated_rows() {
         let mut ls = LeastSquares::new();
@@ -1064,6 +1121,38 @@ mod tests {
         assert!(ad.w().iter().all(|v| v.is_finite()));
         // Non-finite target: zero command.
         assert_eq!(ad.command(&Vec6::repeat(f64::NAN)), Vec6::zeros());
+    }
+
+    /// Found by the `adapter_update` fuzzer: RLS with a tiny (valid)
+    /// forgetting factor inflated `P` until one update's gain overflowed `W`
+    /// to -inf.
+    #[test]
+    fn rls_update_that_would_overflow_is_rolled_back() {
+        let params = AdapterParams {
+            update: UpdateRule::Rls {
+                forgetting: 1e-250,
+                initial_covariance: 1.0,
+                max_covariance_trace: 1e300,
+            },
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        let mut ad = ActionAdapter::identity(params);
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let mut rolled_back = false;
+        for _ in 0..200 {
+            let d = rand_vec6(&mut rng, 0.3, 0.3);
+            let u = rand_vec6(&mut rng, 0.3, 0.3);
+            rolled_back |= ad.observe(&d, &u) == ObserveOutcome::RolledBack;
+            let all = ad.w().iter().chain(ad.b().iter()).chain(ad.p.iter());
+            assert!(all.copied().all(f64::is_finite), "{}", ad.w());
+        }
+        assert!(
+            rolled_back,
+            "the test no longer reaches an overflowing update"
+        );
+        assert!(ad.stats().rolled_back > 0);
     }
 
     #[test]

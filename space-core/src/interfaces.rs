@@ -51,15 +51,22 @@ impl Default for CommandLimits {
     }
 }
 
+/// Smallest accepted command limit (m or rad per tick). Far below any real
+/// limit, and far above where the norms used to clip underflow: a vector
+/// whose squared components underflow has a norm below 3e-154, so it is
+/// always within such a limit.
+const MIN_LIMIT: f64 = 1e-12;
+
 impl CommandLimits {
-    /// Validate the limits themselves: both finite and positive.
+    /// Validate the limits themselves: both finite and at least 1e-12 (a
+    /// picometre or picoradian per tick).
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [("lin_max", self.lin_max), ("ang_max", self.ang_max)] {
-            if !(v.is_finite() && v > 0.0) {
+            if !(v.is_finite() && v >= MIN_LIMIT) {
                 return Err(Error::InvalidParameter {
                     name,
                     value: v.to_string(),
-                    reason: "a command limit must be finite and > 0".into(),
+                    reason: format!("a command limit must be finite and >= {MIN_LIMIT:e}"),
                 });
             }
         }
@@ -235,5 +242,32 @@ mod tests {
             ang_max: 0.1,
         };
         assert!(bad.validate().is_err());
+    }
+
+    /// Found by the `adapter_update` fuzzer: a subnormal limit (9e-323) was
+    /// accepted, and a command of norm 2e-317 passed it unclipped, its
+    /// squared components underflowing to a norm of 0.
+    #[test]
+    fn tiny_limits_are_refused_and_the_smallest_one_clips() {
+        for v in [9e-323, f64::MIN_POSITIVE, 1e-13] {
+            let lim = CommandLimits {
+                lin_max: 0.1,
+                ang_max: v,
+            };
+            let err = lim.validate().unwrap_err().to_string();
+            assert!(err.contains("ang_max") && err.contains(">= 1e-12"), "{err}");
+        }
+        let lim = CommandLimits {
+            lin_max: MIN_LIMIT,
+            ang_max: MIN_LIMIT,
+        };
+        assert!(lim.validate().is_ok());
+        let u = Vec6::new(3e-12, -4e-12, 0.0, 1e-160, 1e-160, 0.0);
+        let c = lim.clamp(&u);
+        let lin = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+        assert!((lin - MIN_LIMIT).abs() <= 1e-15 * MIN_LIMIT, "{lin:e}");
+        assert!((c[0] / c[1] + 0.75).abs() < 1e-15, "direction kept");
+        // The angular part (norm 1.4e-160) is within the limit.
+        assert_eq!((c[3], c[4]), (1e-160, 1e-160));
     }
 }

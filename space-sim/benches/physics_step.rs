@@ -58,7 +58,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-
 const HOME: [f64; 7] = [
     0.0,
     -std::f64::consts::FRAC_PI_4,

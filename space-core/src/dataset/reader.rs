@@ -53,6 +53,7 @@ struct EpisodeMessage {
 
 /// Decoding state, kept apart from the MCAP reader so a record borrowed from
 /// the reader can be handled while this is mutated.
+#[derive(Default)]
 struct State {
     schemas: HashMap<u16, SchemaKind>,
     /// Indexed by channel id.
@@ -93,6 +94,8 @@ pub struct EpisodeReader {
     /// Bytes of the file handed to the MCAP reader so far.
     fed: u64,
     reader: LinearReader,
+    /// Checks the records of uncompressed chunks before they are fed.
+    guard: ChunkGuard,
     state: State,
     done: bool,
 }
@@ -190,6 +193,7 @@ impl EpisodeReader {
                 seen_record: false,
                 ids: HashMap::new(),
             },
+            guard: ChunkGuard::default(),
             done: false,
         })
     }
@@ -220,6 +224,12 @@ impl EpisodeReader {
     }
 
     fn describe(&self, e: &McapError) -> String {
+        if let (Some(at), McapError::UnexpectedEof) = (self.guard.overrun, e) {
+            // The reader was fed only the bytes before this record.
+            return format!(
+                "corrupt chunk: the record at byte {at} runs past the end of its chunk's records"
+            );
+        }
         match e {
             McapError::BadMagic if !self.state.seen_record => {
                 if self.file_len < 8 {
@@ -249,7 +259,7 @@ impl EpisodeReader {
     /// and there is no point allocating for it).
     fn fill(&mut self, need: usize) -> std::io::Result<()> {
         let left = self.file_len - self.fed;
-        if left == 0 || need as u64 > left {
+        if left == 0 || need as u64 > left || self.guard.overrun.is_some() {
             self.reader.notify_read(0);
             return Ok(());
         }
@@ -266,9 +276,167 @@ impl EpisodeReader {
                 Err(e) => return Err(e),
             }
         }
+        // Never hand over a chunk record that overruns its chunk: the reader
+        // gets the bytes before it, then end of file.
+        let got = self.guard.scan(&buf[..got]).unwrap_or(got);
         self.fed += got as u64;
         self.reader.notify_read(got);
         Ok(())
+    }
+}
+
+/// Walks the records inside uncompressed chunks as the file's bytes are fed
+/// to the MCAP reader, and finds the first one that runs past the end of its
+/// chunk's records. `mcap`'s `LinearReader` (0.26) trusts that length: its
+/// count of the chunk's remaining bytes underflows, which panics where
+/// overflow checks are on (debug and test builds) and misreads the following
+/// records otherwise. The reader is fed only the bytes before such a record,
+/// so it stops there with an error, after the episodes before it.
+///
+/// Only record headers are looked at; everything else is skipped by
+/// arithmetic. Where the file's structure is broken in any other way the
+/// guard stops checking and lets the MCAP reader report the damage.
+#[derive(Debug, Default)]
+struct ChunkGuard {
+    /// File offset of the next byte to scan.
+    pos: u64,
+    /// Bytes up to this offset are skipped.
+    skip_to: u64,
+    /// The header being read (possibly split between two reads), and how
+    /// many of its bytes have been read.
+    header: [u8; 32],
+    have: usize,
+    at: GuardAt,
+    /// File offset of the first record that overruns its chunk.
+    overrun: Option<u64>,
+}
+
+/// What the guard expects next.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum GuardAt {
+    /// The 8 magic bytes.
+    #[default]
+    Magic,
+    /// A record header (opcode, length) in the file.
+    Record,
+    /// The fixed part of a chunk header, in a chunk ending at `end`.
+    ChunkHeader { end: u64 },
+    /// The records length after the compression string.
+    RecordsLen { end: u64, compressed: bool },
+    /// A record header in an uncompressed chunk's records, which end at `records_end`.
+    Inner { records_end: u64, end: u64 },
+    /// Not checking (after the footer, or the file is broken otherwise).
+    Done,
+}
+
+impl ChunkGuard {
+    /// The number of bytes of `input` (which follows the bytes scanned so
+    /// far) that may be fed: all of them, or `Some` of those before the first
+    /// record that overruns its chunk.
+    fn scan(&mut self, mut input: &[u8]) -> Option<usize> {
+        let start = self.pos;
+        loop {
+            if self.at == GuardAt::Done {
+                return None;
+            }
+            if self.pos < self.skip_to {
+                let n = (self.skip_to - self.pos).min(input.len() as u64);
+                input = &input[n as usize..];
+                self.pos += n;
+                if self.pos < self.skip_to {
+                    return None;
+                }
+            }
+            let header_at = self.pos - self.have as u64;
+            if let GuardAt::Inner { records_end, end } = self.at {
+                let left = records_end - header_at;
+                if left == 0 {
+                    self.skip_to = end;
+                    self.at = GuardAt::Record;
+                    continue;
+                }
+                if left < 9 {
+                    return Some(self.overrun_at(header_at, start));
+                }
+            }
+            let need = match self.at {
+                GuardAt::Magic => 8,
+                GuardAt::Record | GuardAt::Inner { .. } => 9,
+                GuardAt::ChunkHeader { .. } => 32,
+                GuardAt::RecordsLen { .. } => 8,
+                GuardAt::Done => return None,
+            };
+            let take = (need - self.have).min(input.len());
+            self.header[self.have..self.have + take].copy_from_slice(&input[..take]);
+            self.have += take;
+            input = &input[take..];
+            self.pos += take as u64;
+            if self.have < need {
+                return None;
+            }
+            self.have = 0;
+            let h = self.header;
+            let u64_at = |i: usize| u64::from_le_bytes(h[i..i + 8].try_into().unwrap_or([0; 8]));
+            let here = self.pos;
+            self.at = match self.at {
+                GuardAt::Magic => GuardAt::Record,
+                GuardAt::Record => {
+                    let (opcode, len) = (h[0], u64_at(1));
+                    match (opcode, here.checked_add(len)) {
+                        (op::FOOTER, _) | (_, None) => GuardAt::Done,
+                        (op::CHUNK, Some(end)) => GuardAt::ChunkHeader { end },
+                        (_, Some(end)) => {
+                            self.skip_to = end;
+                            GuardAt::Record
+                        }
+                    }
+                }
+                GuardAt::ChunkHeader { end } => {
+                    let compression = u64::from(u32::from_le_bytes([h[28], h[29], h[30], h[31]]));
+                    if here.saturating_add(compression).saturating_add(8) > end {
+                        GuardAt::Done
+                    } else {
+                        self.skip_to = here + compression;
+                        GuardAt::RecordsLen {
+                            end,
+                            compressed: compression > 0,
+                        }
+                    }
+                }
+                GuardAt::RecordsLen { end, compressed } => {
+                    let records_len = u64_at(0);
+                    if records_len > end - here {
+                        GuardAt::Done
+                    } else if compressed {
+                        // Decompression checks its own lengths.
+                        self.skip_to = end;
+                        GuardAt::Record
+                    } else {
+                        GuardAt::Inner {
+                            records_end: here + records_len,
+                            end,
+                        }
+                    }
+                }
+                GuardAt::Inner { records_end, end } => {
+                    let len = u64_at(1);
+                    if len > records_end - here {
+                        return Some(self.overrun_at(header_at, start));
+                    }
+                    self.skip_to = here + len;
+                    GuardAt::Inner { records_end, end }
+                }
+                GuardAt::Done => GuardAt::Done,
+            };
+        }
+    }
+
+    /// Records the overrun at file offset `at`; the bytes of this scan
+    /// (which began at `start`) that may be fed.
+    fn overrun_at(&mut self, at: u64, start: u64) -> usize {
+        self.overrun = Some(at);
+        self.at = GuardAt::Done;
+        at.saturating_sub(start) as usize
     }
 }
 
@@ -495,6 +663,21 @@ impl State {
                         msg.step_count
                     ));
                 }
+                // The writer's rule: named vectors have one value per name
+                // (joint positions may also be absent).
+                let (nj, nt) = (msg.meta.joint_names.len(), msg.meta.task_obs_names.len());
+                let bad = |s: &Step| {
+                    let j = s.joint_positions.len();
+                    (nj > 0 && j != 0 && j != nj) || (nt > 0 && s.task_obs.len() != nt)
+                };
+                if let Some((i, s)) = steps.iter().enumerate().find(|(_, s)| bad(s)) {
+                    return Err(format!(
+                        "episode {id} step {i} has {} joint positions and {} task observations, \
+                         but the episode names {nj} joints and {nt} task observations",
+                        s.joint_positions.len(),
+                        s.task_obs.len()
+                    ));
+                }
                 if let Some(first) = self.ids.insert(id, self.complete) {
                     return Err(format!(
                         "episode id {id} appears twice (episodes number {first} and {} of the file); ids must be unique",
@@ -654,6 +837,148 @@ mod tests {
         }
         for n in 0..channel.len() {
             assert!(parse_schema_or_channel(op::CHANNEL, &channel[..n]).is_err());
+        }
+    }
+
+    /// A small dataset, its bytes with the chunk CRCs zeroed (MCAP's "not
+    /// computed", so that damage inside a chunk reaches the record parsing),
+    /// and the (records start, records length) of each of its chunks.
+    fn dataset_and_chunks() -> (Vec<Episode>, Vec<u8>, Vec<(usize, usize)>) {
+        let episodes: Vec<Episode> = (0..3)
+            .map(|id| Episode {
+                meta: EpisodeMeta {
+                    episode_id: id,
+                    ..EpisodeMeta::default()
+                },
+                steps: vec![Step::default(); 2 + id as usize],
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.mcap");
+        super::super::write_episodes(&path, &episodes).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let mut chunks = Vec::new();
+        let mut at = 8;
+        while at + 9 <= bytes.len() && bytes[at] != op::FOOTER {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            if bytes[at] == op::CHUNK {
+                let compression = u32::from_le_bytes(bytes[at + 37..at + 41].try_into().unwrap());
+                assert_eq!(compression, 0);
+                let records = at + 9 + 32 + 8;
+                let n = u64::from_le_bytes(bytes[records - 8..records].try_into().unwrap());
+                chunks.push((records, n as usize));
+                bytes[at + 9 + 24..at + 9 + 28].fill(0);
+            }
+            at += 9 + len;
+        }
+        assert_eq!(chunks.len(), episodes.len());
+        (episodes, bytes, chunks)
+    }
+
+    #[test]
+    fn chunk_guard_passes_valid_files_however_they_are_split() {
+        let (_, bytes, _) = dataset_and_chunks();
+        for block in [1, 2, 5, 9, 31, 32, 33, 1000, bytes.len()] {
+            let mut guard = ChunkGuard::default();
+            for piece in bytes.chunks(block) {
+                assert_eq!(guard.scan(piece), None, "block {block}");
+            }
+            assert_eq!(guard.at, GuardAt::Done, "block {block}: footer not reached");
+            assert_eq!(guard.overrun, None);
+        }
+    }
+
+    /// Found by the `mcap_reader` fuzzer: a record inside an uncompressed
+    /// chunk whose length runs past the chunk's records underflowed
+    /// `mcap`'s `LinearReader` (a panic here, with overflow checks on).
+    #[test]
+    fn record_overrunning_its_chunk_is_damage_not_a_panic() {
+        let (episodes, bytes, chunks) = dataset_and_chunks();
+        let (records, n) = chunks[1];
+        // Each case: where the first record of chunk 1 claims to end.
+        for claimed in [n as u64 - 8, n as u64, u64::MAX - 9] {
+            let mut b = bytes.clone();
+            b[records + 1..records + 9].copy_from_slice(&claimed.to_le_bytes());
+            let reader = EpisodeReader::from_bytes("bad.mcap", b).unwrap();
+            let partial = collect_partial(Ok(reader)).unwrap();
+            assert_eq!(partial.episodes, episodes[..1], "claimed {claimed}");
+            let err = partial.error.unwrap().to_string();
+            assert!(
+                err.contains("bad.mcap")
+                    && err.contains(&format!("record at byte {records} runs past the end")),
+                "{err}"
+            );
+        }
+        // Records that end 1 to 8 bytes before the chunk's end: the last
+        // header cannot fit.
+        let (records, n) = chunks[2];
+        let mut b = bytes.clone();
+        b[records + 1..records + 9].copy_from_slice(&(n as u64 - 9 - 4).to_le_bytes());
+        let partial = collect_partial(EpisodeReader::from_bytes("bad.mcap", b)).unwrap();
+        assert_eq!(partial.episodes, episodes[..2]);
+        let err = partial.error.unwrap().to_string();
+        assert!(
+            err.contains(&format!("record at byte {} runs past", records + n - 4)),
+            "{err}"
+        );
+    }
+
+    /// Found by the `mcap_reader` fuzzer (in a file without CRCs): steps
+    /// whose task observations did not match the episode's names were
+    /// returned, though the writer refuses such an episode.
+    #[test]
+    fn step_vectors_must_match_the_names() {
+        fn record(channel: u16, sequence: u32, payload: &[u8]) -> Vec<u8> {
+            let mut r = channel.to_le_bytes().to_vec();
+            r.extend(sequence.to_le_bytes());
+            r.extend([0; 16]);
+            r.extend_from_slice(payload);
+            r
+        }
+        let meta = EpisodeMeta {
+            episode_id: 4,
+            joint_names: vec!["a".into(), "b".into()],
+            task_obs_names: vec!["x".into()],
+            ..EpisodeMeta::default()
+        };
+        let good = Step {
+            joint_positions: vec![0.1, 0.2],
+            task_obs: vec![1.0],
+            ..Step::default()
+        };
+        let cases = [
+            (Vec::new(), vec![1.0], true),
+            (vec![0.1, 0.2], vec![1.0], true),
+            (vec![0.1], vec![1.0], false),
+            (vec![0.1, 0.2], vec![], false),
+            (vec![0.1, 0.2], vec![1.0, 2.0], false),
+        ];
+        for (joints, task, ok) in cases {
+            let mut state = State {
+                channels: vec![ChannelKind::Step, ChannelKind::Episode],
+                ..State::default()
+            };
+            let last = Step {
+                joint_positions: joints,
+                task_obs: task,
+                ..Step::default()
+            };
+            for (i, step) in [&good, &last].into_iter().enumerate() {
+                let mut payload = Vec::new();
+                format::encode_step(&mut payload, 4, step);
+                let r = record(0, i as u32, &payload);
+                assert!(state.record(op::MESSAGE, &r).unwrap().is_none());
+            }
+            let end = serde_json::json!({"format_version": 1, "step_count": 2, "meta": meta});
+            let r = record(1, 0, end.to_string().as_bytes());
+            match state.record(op::MESSAGE, &r) {
+                Ok(Some(ep)) => assert!(ok, "{:?} accepted", ep.steps[1]),
+                Err(e) => {
+                    assert!(!ok, "{e}");
+                    assert!(e.contains("episode 4 step 1 has"), "{e}");
+                }
+                Ok(None) => panic!("no episode"),
+            }
         }
     }
 

@@ -28,6 +28,12 @@ const MAX_PRISMATIC_VELOCITY: f64 = 10.0;
 const MAX_EFFORT: f64 = 1e5;
 /// Relative slack (of the trace) allowed in the triangle inequality.
 const TRIANGLE_TOLERANCE: f64 = 1e-6;
+/// Largest plausible |coordinate| of an `<origin>` offset, m.
+const MAX_OFFSET: f64 = 1e3;
+/// Largest plausible link mass, kg.
+const MAX_MASS: f64 = 1e5;
+/// Largest plausible principal moment of inertia, kg·m².
+const MAX_INERTIA: f64 = 1e5;
 
 /// Loads URDF `text` (from `path`, meshes relative to `base_dir`).
 pub(super) fn load(
@@ -298,7 +304,7 @@ impl Loader<'_> {
             let mut pending = Vec::with_capacity(kids.len());
             for &ji in kids {
                 let j = &robot.joints[ji];
-                let origin = pose_to_isometry(&j.origin);
+                let origin = self.origin(&j.origin, || format!("joint `{}` <origin>", j.name))?;
                 let child = j.child.link.as_str();
                 let kind = match j.joint_type {
                     urdf_rs::JointType::Fixed => {
@@ -332,6 +338,16 @@ impl Loader<'_> {
                     });
                     pending.push((child, Attachment::Body(body), Isometry3::identity(), false));
                 } else {
+                    if let Some(m) = &j.mimic {
+                        let (k, c) = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
+                        if !(k.is_finite() && c.is_finite()) {
+                            return Err(Error::MalformedUrdf {
+                                path: self.path(),
+                                element: format!("joint `{}` <mimic>", j.name),
+                                message: format!("multiplier {k} and offset {c} must be finite"),
+                            });
+                        }
+                    }
                     let index = gripper_joints.len();
                     gripper_joints.push(GripperJoint {
                         name: j.name.clone(),
@@ -450,6 +466,26 @@ impl Loader<'_> {
             joint_type: t.into(),
             message: "the arm model supports revolute, continuous, prismatic and fixed joints below the chain base".into(),
         }
+    }
+
+    /// An `<origin>` as an isometry: finite, the offset within ±[`MAX_OFFSET`].
+    fn origin(
+        &self,
+        p: &urdf_rs::Pose,
+        element: impl FnOnce() -> String,
+    ) -> Result<Isometry3<f64>> {
+        let (xyz, rpy) = (p.xyz.0, p.rpy.0);
+        let finite = xyz.iter().chain(&rpy).all(|v| v.is_finite());
+        if !finite || xyz.iter().any(|v| v.abs() > MAX_OFFSET) {
+            return Err(Error::MalformedUrdf {
+                path: self.path(),
+                element: element(),
+                message: format!(
+                    "xyz = {xyz:?}, rpy = {rpy:?}: must be finite, the offset within ±{MAX_OFFSET} m"
+                ),
+            });
+        }
+        Ok(pose_to_isometry(p))
     }
 
     fn axis(&self, j: &urdf_rs::Joint) -> Result<Unit<Vector3<f64>>> {
@@ -575,6 +611,14 @@ impl Loader<'_> {
                 message: "must be finite and not negative".into(),
             });
         }
+        if m > MAX_MASS {
+            return Err(Error::InvalidMass {
+                path: self.path(),
+                element: format!("{element}<mass>"),
+                mass: m,
+                message: format!("is absurd (above {MAX_MASS} kg)"),
+            });
+        }
         let t = &i.inertia;
         #[rustfmt::skip]
         let tensor = Matrix3::new(
@@ -606,6 +650,12 @@ impl Loader<'_> {
                 p[0], p[1], p[2]
             )));
         }
+        if p[2] > MAX_INERTIA {
+            return Err(bad(format!(
+                "principal moment {:.6e} kg m^2 is absurd (above {MAX_INERTIA:e})",
+                p[2]
+            )));
+        }
         let trace = p[0] + p[1] + p[2];
         if p[0] + p[1] < p[2] - TRIANGLE_TOLERANCE * trace {
             return Err(bad(format!(
@@ -613,7 +663,7 @@ impl Loader<'_> {
                 p[0], p[1], p[2]
             )));
         }
-        let frame = pose_to_isometry(&i.origin);
+        let frame = self.origin(&i.origin, || format!("{element}<origin>"))?;
         let local = Inertial {
             mass: m,
             com: Vector3::zeros(),
@@ -682,9 +732,10 @@ impl Loader<'_> {
                     }
                 }
             };
+            let origin = self.origin(&c.origin, || format!("{element} <origin>"))?;
             out.push(Collision {
                 name: c.name.clone(),
-                origin: pose_to_isometry(&c.origin),
+                origin,
                 shape,
             });
         }
@@ -1072,5 +1123,113 @@ fn check_close(stack: &[Open], open: &Open) -> Option<Found> {
             }
         }
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::model::{ChainSpec, GripperInertia, RobotModel};
+
+    /// `base` → j1 → `l1` (→ fixed `tcp`), and a finger `f1` whose mimic
+    /// finger `f2` follows it, each replacement applied once.
+    fn arm(replace: &[(&str, &str)]) -> String {
+        let mut s = r#"<robot name="arm">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.1"/></geometry></collision></link>
+  <link name="tcp"/>
+  <link name="f1"><inertial><mass value="0.1"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <link name="f2"><inertial><mass value="0.1"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="t" type="fixed"><parent link="l1"/><child link="tcp"/><origin xyz="0 0 0.2"/></joint>
+  <joint name="fj1" type="prismatic"><parent link="l1"/><child link="f1"/><axis xyz="1 0 0"/>
+    <limit lower="-0.04" upper="0.04" effort="20" velocity="0.2"/></joint>
+  <joint name="fj2" type="prismatic"><parent link="l1"/><child link="f2"/><axis xyz="1 0 0"/>
+    <limit lower="-0.04" upper="0.04" effort="20" velocity="0.2"/>
+    <mimic joint="fj1" multiplier="1" offset="0"/></joint>
+</robot>"#
+            .to_string();
+        for (from, to) in replace {
+            assert!(s.contains(from), "{from}");
+            s = s.replacen(from, to, 1);
+        }
+        s
+    }
+
+    fn load(text: &str) -> crate::Result<RobotModel> {
+        RobotModel::from_urdf_str(text, "t.urdf", &ChainSpec::new("base", "l1", "tcp"))
+    }
+
+    /// Found by the `urdf_loader` fuzz target's invariant (a loaded model's
+    /// nominal model is finite): these loaded, and gave NaN or infinite
+    /// poses, mass matrices or gravity torques.
+    #[test]
+    fn non_finite_or_absurd_numbers_are_refused() {
+        let model = load(&arm(&[])).unwrap();
+        let nominal = model.nominal::<1>(GripperInertia::Included).unwrap();
+        let q = nalgebra::SVector::<f64, 1>::zeros();
+        assert!(nominal.mass_matrix(&q)[0].is_finite());
+        // A 1 km offset is still accepted.
+        load(&arm(&[(r#"xyz="0 0 0.3""#, r#"xyz="1000 0 0.3""#)])).unwrap();
+
+        let cases: [(&str, &str, &[&str]); 9] = [
+            (
+                r#"xyz="0 0 0.3""#,
+                r#"xyz="nan 0 0.3""#,
+                &["joint `j1` <origin>", "finite"],
+            ),
+            (
+                r#"xyz="0 0 0.3""#,
+                r#"xyz="inf 0 0.3""#,
+                &["joint `j1` <origin>"],
+            ),
+            (
+                r#"rpy="0 0 0""#,
+                r#"rpy="0 NaN 0""#,
+                &["joint `j1` <origin>"],
+            ),
+            (
+                r#"xyz="0 0 0.3""#,
+                r#"xyz="1e150 0 0.3""#,
+                &["joint `j1` <origin>", "1000 m"],
+            ),
+            (
+                r#"xyz="0 0 0.1""#,
+                r#"xyz="1e200 0 0.1""#,
+                &["link `l1` <inertial><origin>"],
+            ),
+            (
+                r#"xyz="0 0 0""#,
+                r#"xyz="0 -inf 0""#,
+                &["link `l1` <collision> #1 <origin>"],
+            ),
+            (
+                r#"multiplier="1""#,
+                r#"multiplier="nan""#,
+                &["joint `fj2` <mimic>", "finite"],
+            ),
+            (
+                r#"<mass value="1"/>"#,
+                r#"<mass value="1e308"/>"#,
+                &["<mass>", "absurd"],
+            ),
+            (
+                r#"ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01""#,
+                r#"ixx="1e308" ixy="0" ixz="0" iyy="1e308" iyz="0" izz="1e308""#,
+                &["<inertia>", "absurd"],
+            ),
+        ];
+        for (from, to, needles) in cases {
+            let err = load(&arm(&[(from, to)])).expect_err(to).to_string();
+            assert!(err.contains("t.urdf"), "{err}");
+            for n in needles {
+                assert!(err.contains(n), "`{n}` not in: {err}");
+            }
+        }
     }
 }
