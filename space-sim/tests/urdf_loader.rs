@@ -289,6 +289,28 @@ fn unknown_and_unsupported_joint_types() {
 }
 
 #[test]
+fn non_finite_or_absurd_joint_dynamics() {
+    for dynamics in [
+        r#"<dynamics damping="nan"/>"#,
+        r#"<dynamics damping="-1"/>"#,
+        r#"<dynamics friction="inf"/>"#,
+        r#"<dynamics damping="0.1" friction="1e9"/>"#,
+    ] {
+        let joint = format!("{GOOD_LIMIT}{dynamics}");
+        let (err, path, _d) = load_err(&arm(&[("J2LIMIT", joint.as_str())]));
+        assert!(
+            matches!(err, Error::MalformedUrdf { .. }),
+            "{dynamics}: {err:?}"
+        );
+        assert_message(&err, &path, &["joint `j2` <dynamics>", "must be finite"]);
+    }
+    // Plausible values load.
+    let joint = format!(r#"{GOOD_LIMIT}<dynamics damping="0.5" friction="0.2"/>"#);
+    let text = arm(&[("J2LIMIT", joint.as_str())]);
+    RobotModel::from_urdf_str(&text, "<test>", &spec()).unwrap();
+}
+
+#[test]
 fn absurd_limits() {
     let cases = [
         (

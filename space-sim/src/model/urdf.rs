@@ -326,6 +326,18 @@ impl Loader<'_> {
                         friction: d.friction,
                     })
                     .unwrap_or_default();
+                let (damping, friction) = (dynamics.damping, dynamics.friction);
+                let plausible = |v: f64| v.is_finite() && (0.0..=MAX_EFFORT).contains(&v);
+                if !(plausible(damping) && plausible(friction)) {
+                    return Err(Error::MalformedUrdf {
+                        path: self.path(),
+                        element: format!("joint `{}` <dynamics>", j.name),
+                        message: format!(
+                            "damping {damping} and friction {friction} must be finite, \
+                             not negative and at most {MAX_EFFORT}"
+                        ),
+                    });
+                }
                 if let Some(&body) = body_of_joint.get(&ji) {
                     joints[body - 1] = Some(ArmJoint {
                         name: j.name.clone(),
