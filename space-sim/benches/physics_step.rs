@@ -27,7 +27,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{SVector, Vector3};
 use space_sim::model::{GripperInertia, NominalModel, RobotModel};
 use space_sim::plant::JointPlant;
-use space_sim::rapier_plant::{BoxObject, RapierPlant, RapierPlantConfig};
+use space_sim::rapier::{BoxObject, RapierPlant, RapierPlantConfig};
 use space_sim::HardwareUnit;
 
 struct Counting;

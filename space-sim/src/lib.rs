@@ -7,7 +7,7 @@ mod error;
 pub mod faults;
 pub mod model;
 pub mod plant;
-pub mod rapier_plant;
+pub mod rapier;
 pub mod replay;
 pub mod robots;
 pub mod tasks;

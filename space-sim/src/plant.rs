@@ -2,7 +2,7 @@
 //!
 //! [`JointPlant`] is what a controller sees of the physics: joint positions
 //! and velocities in, joint torques out, one call per physics step (1 kHz by
-//! default). The true plant is `crate::rapier_plant::RapierPlant` (rapier
+//! default). The true plant is [`crate::rapier::RapierPlant`] (rapier
 //! multibody with the hardware unit's friction, actuator gains and mass
 //! errors, payloads and a scene); [`NominalPlant`] integrates the nominal
 //! model itself — exact, frictionless, contact-free — for tests and as a
@@ -86,6 +86,50 @@ pub trait JointPlant<const N: usize> {
     }
 }
 
+/// The joint state a plant integrates (what [`JointPlant`] reads out).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct JointState<const N: usize> {
+    /// Simulated time since the last reset, s.
+    pub(crate) time: f64,
+    /// Joint positions, rad.
+    pub(crate) q: SVector<f64, N>,
+    /// Joint velocities, rad/s.
+    pub(crate) qd: SVector<f64, N>,
+}
+
+impl<const N: usize> JointState<N> {
+    /// At rest at `q`, time 0.
+    pub(crate) fn at_rest(q: SVector<f64, N>) -> Self {
+        Self {
+            time: 0.0,
+            q,
+            qd: SVector::zeros(),
+        }
+    }
+}
+
+/// Implements [`JointPlant`]'s read-outs `dt`, `time`, `q` and `qd` (inside
+/// the `impl JointPlant<N>` block) from a plant's physics-step field path
+/// and its [`JointState`] field: `joint_state_readouts!(dt: config.dt,
+/// state: state)`.
+macro_rules! joint_state_readouts {
+    (dt: $($dt:ident).+, state: $state:ident) => {
+        fn dt(&self) -> f64 {
+            self.$($dt).+
+        }
+        fn time(&self) -> f64 {
+            self.$state.time
+        }
+        fn q(&self) -> nalgebra::SVector<f64, N> {
+            self.$state.q
+        }
+        fn qd(&self) -> nalgebra::SVector<f64, N> {
+            self.$state.qd
+        }
+    };
+}
+pub(crate) use joint_state_readouts;
+
 /// The nominal model integrated directly (semi-implicit Euler on
 /// `M q̈ = gain·τ − C q̇ − g − friction`), with an optional payload added as
 /// a point mass at the TCP. Deterministic and contact-free.
@@ -94,9 +138,7 @@ pub struct NominalPlant<const N: usize> {
     model: NominalModel<N>,
     unit: HardwareUnit,
     dt: f64,
-    time: f64,
-    q: SVector<f64, N>,
-    qd: SVector<f64, N>,
+    state: JointState<N>,
     payload: Option<Payload>,
     armature: SVector<f64, N>,
 }
@@ -117,9 +159,7 @@ impl<const N: usize> NominalPlant<N> {
             model,
             unit,
             dt,
-            time: 0.0,
-            q: SVector::zeros(),
-            qd: SVector::zeros(),
+            state: JointState::at_rest(SVector::zeros()),
             payload: None,
             armature: SVector::zeros(),
         })
@@ -146,23 +186,13 @@ impl<const N: usize> NominalPlant<N> {
 }
 
 impl<const N: usize> JointPlant<N> for NominalPlant<N> {
-    fn dt(&self) -> f64 {
-        self.dt
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
-    fn q(&self) -> SVector<f64, N> {
-        self.q
-    }
-    fn qd(&self) -> SVector<f64, N> {
-        self.qd
-    }
+    joint_state_readouts!(dt: dt, state: state);
 
     fn step(&mut self, tau: &SVector<f64, N>) -> Result<()> {
-        let m = self.model.mass_matrix(&self.q);
+        let m = self.model.mass_matrix(&self.state.q);
         let effort = self.model.effort_limits();
-        let bias = self.model.coriolis(&self.q, &self.qd) + self.model.gravity_torque(&self.q);
+        let bias = self.model.coriolis(&self.state.q, &self.state.qd)
+            + self.model.gravity_torque(&self.state.q);
         let mut rhs = -bias;
         let mut m_eff = m;
         for i in 0..N {
@@ -172,15 +202,15 @@ impl<const N: usize> JointPlant<N> for NominalPlant<N> {
             } else {
                 tau[i].clamp(-effort[i], effort[i])
             };
-            rhs[i] += self.unit.gain(i) * t - self.unit.viscous(i) * self.qd[i];
+            rhs[i] += self.unit.gain(i) * t - self.unit.viscous(i) * self.state.qd[i];
             // Coulomb friction, regularised (smooth sign over 0.01 rad/s).
-            rhs[i] -= self.unit.coulomb(i) * (self.qd[i] / 0.01).tanh();
+            rhs[i] -= self.unit.coulomb(i) * (self.state.qd[i] / 0.01).tanh();
             // Implicit viscous term for stability.
             m_eff[(i, i)] += self.dt * self.unit.viscous(i) + self.armature[i];
         }
         if let Some(p) = self.payload {
             // Point mass at the payload COM: τ_g = J_pᵀ m g, M += m J_pᵀ J_p.
-            let (tcp, j) = self.model.tcp_pose_and_jacobian(&self.q);
+            let (tcp, j) = self.model.tcp_pose_and_jacobian(&self.state.q);
             let r = tcp.rotation * p.com_in_tcp;
             let mut jp = j.fixed_rows::<3>(0).into_owned();
             for c in 0..N {
@@ -198,29 +228,36 @@ impl<const N: usize> JointPlant<N> for NominalPlant<N> {
             .cholesky()
             .map(|c| c.solve(&rhs))
             .ok_or_else(|| Error::Diverged {
-                time: self.time,
+                time: self.state.time,
                 reason: "mass matrix not positive definite".into(),
             })?;
-        self.qd += qdd * self.dt;
-        self.q += self.qd * self.dt;
+        self.state.qd += qdd * self.dt;
+        self.state.q += self.state.qd * self.dt;
         // Joint limits: a hard stop (inelastic).
         let (lo, hi) = (self.model.lower_limits(), self.model.upper_limits());
         for i in 0..N {
-            if self.q[i] < lo[i] {
-                self.q[i] = lo[i];
-                self.qd[i] = self.qd[i].max(0.0);
-            } else if self.q[i] > hi[i] {
-                self.q[i] = hi[i];
-                self.qd[i] = self.qd[i].min(0.0);
+            if self.state.q[i] < lo[i] {
+                self.state.q[i] = lo[i];
+                self.state.qd[i] = self.state.qd[i].max(0.0);
+            } else if self.state.q[i] > hi[i] {
+                self.state.q[i] = hi[i];
+                self.state.qd[i] = self.state.qd[i].min(0.0);
             }
         }
-        self.time += self.dt;
-        if !(self.q.iter().chain(self.qd.iter()).all(|v| v.is_finite()) && self.qd.amax() < 100.0) {
+        self.state.time += self.dt;
+        if !(self
+            .state
+            .q
+            .iter()
+            .chain(self.state.qd.iter())
+            .all(|v| v.is_finite())
+            && self.state.qd.amax() < 100.0)
+        {
             return Err(Error::Diverged {
-                time: self.time,
+                time: self.state.time,
                 reason: format!(
                     "joint state non-finite or runaway (|q̇| = {:.3e})",
-                    self.qd.amax()
+                    self.state.qd.amax()
                 ),
             });
         }
@@ -228,9 +265,7 @@ impl<const N: usize> JointPlant<N> for NominalPlant<N> {
     }
 
     fn reset(&mut self, q: &SVector<f64, N>) -> Result<()> {
-        self.q = *q;
-        self.qd = SVector::zeros();
-        self.time = 0.0;
+        self.state = JointState::at_rest(*q);
         Ok(())
     }
 

@@ -8,7 +8,7 @@ use crate::arm::{SimArm, SimArmConfig, FR3_HOME, UR5_HOME};
 use crate::controller::{AnyController, Controller, ControllerKind};
 use crate::model::{GripperInertia, NominalModel, RobotModel};
 use crate::plant::{JointPlant, NominalPlant, Payload, FR3_ARMATURE, UR5_ARMATURE};
-use crate::rapier_plant::{RapierPlant, RapierPlantConfig};
+use crate::rapier::{RapierPlant, RapierPlantConfig};
 use crate::{HardwareUnit, Result};
 
 /// Which physics runs the arm.

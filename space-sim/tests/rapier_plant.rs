@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use space_sim::model::{GripperInertia, NominalModel, RobotModel};
 use space_sim::plant::{JointPlant, Payload};
-use space_sim::rapier_plant::{BoxObject, RapierPlant, RapierPlantConfig};
+use space_sim::rapier::{BoxObject, RapierPlant, RapierPlantConfig};
 use space_sim::{Error, HardwareUnit};
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};

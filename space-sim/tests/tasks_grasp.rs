@@ -5,7 +5,7 @@
 
 use nalgebra::Vector3;
 use space_core::{Arm, CommandLimits, Pose, Vec6};
-use space_sim::rapier_plant::{BoxObject, Contactor, RapierPlantConfig};
+use space_sim::rapier::{BoxObject, Contactor, RapierPlantConfig};
 use space_sim::robots::{self, ArmSpec, Fr3Arm};
 
 fn arm_with_box(mass: f64) -> Fr3Arm {

@@ -13,7 +13,7 @@ use crate::arm::SimArm;
 use crate::controller::{AnyController, Controller};
 use crate::faults::{FaultEvent, FaultPlan};
 use crate::plant::JointPlant;
-use crate::rapier_plant::RapierPlant;
+use crate::rapier::RapierPlant;
 use crate::robots::{self, AnyPlant, ArmSpec, Fr3Arm, Ur5Arm};
 use crate::{Error, Result};
 

@@ -2,7 +2,7 @@
 //!
 //! [`HandHeld`] is a free-floating parallel gripper in the task's scene (the
 //! FR3 hand's geometry, fingers and grasping, see
-//! [`crate::rapier_plant`]) that a person carries: its pose is a kinematic
+//! [`crate::rapier`]) that a person carries: its pose is a kinematic
 //! body, so no arm dynamics, no controller and no commands shape the motion.
 //! The scripted expert drives it as it drives a robot; each tick the hand
 //! moves by the expert's intended delta (the ideal pose trajectory),
@@ -24,12 +24,11 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::{Isometry3, SVector, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use rapier3d::dynamics::{RigidBodyBuilder, RigidBodyHandle};
-use rapier3d::geometry::ColliderBuilder;
 use rapier3d::math::Vector as RVector;
 use rapier3d::pipeline::PhysicsPipeline;
 use serde::{Deserialize, Serialize};
@@ -38,10 +37,14 @@ use space_core::{Arm, ArmTick, CartesianDelta, CommandLimits, Pose, Vec6};
 
 use super::env::{Embodiment, EmbodimentInfo, Scene};
 use crate::arm::FR3_HOME;
-use crate::model::{Attachment, GripperInertia, RobotModel};
-use crate::rapier_plant::{
-    add_boxes, add_table, build_gripper, hand_groups, integration_parameters, niso, nvec,
-    place_fingers, rpose, rvec, shape_of, step_gripper, Gripper, RapierPlantConfig, World,
+use crate::model::{GripperInertia, RobotModel};
+use crate::rapier::config::RapierPlantConfig;
+use crate::rapier::convert::{body_shapes, rpose, rvec};
+use crate::rapier::gripper::{
+    build_gripper, place_fingers, step_gripper, FingerCollider, Gripper, HandScene,
+};
+use crate::rapier::world::{
+    add_boxes, add_table, hand_groups, integration_parameters, Boxes, World,
 };
 use crate::{Error, Result};
 
@@ -137,8 +140,7 @@ pub struct HandHeld {
     world: World,
     pristine: World,
     hand: RigidBodyHandle,
-    objects: Vec<RigidBodyHandle>,
-    fixtures: Vec<RigidBodyHandle>,
+    boxes: Boxes,
     gripper: Gripper,
     rng: ChaCha8Rng,
     unit: Normal<f64>,
@@ -164,6 +166,35 @@ impl std::fmt::Debug for HandHeld {
     }
 }
 
+/// Attaches the shapes of `model`'s hand and fingers (the gripper links on
+/// the TCP's body) to the kinematic body `hand`, in the TCP frame
+/// (`reframe`: the TCP frame from the model's body frame); returns the
+/// finger shapes for the gripper.
+fn attach_hand_shapes(
+    world: &mut World,
+    hand: RigidBodyHandle,
+    model: &RobotModel,
+    reframe: &Isometry3<f64>,
+    friction: f64,
+) -> Vec<FingerCollider> {
+    let body = model.tcp.body;
+    let (shapes, _meshes) = body_shapes(model);
+    let mut fingers = Vec::new();
+    for s in shapes.into_iter().filter(|s| s.gripper && s.body == body) {
+        let collider =
+            world.attach_arm_shape(hand, s.shape, &(reframe * s.pose), friction, hand_groups());
+        if let Some((joint, post)) = s.finger {
+            fingers.push(FingerCollider {
+                body,
+                collider,
+                joint,
+                post,
+            });
+        }
+    }
+    fingers
+}
+
 impl HandHeld {
     /// A hand-held gripper (the FR3 hand's geometry) in `scene` (table,
     /// fixtures, objects, gripper settings, physics step), starting at the
@@ -186,50 +217,15 @@ impl HandHeld {
         if let Some(t) = &scene.table {
             add_table(&mut world, t);
         }
-        let (fixtures, objects) = add_boxes(&mut world, &scene);
+        let boxes = add_boxes(&mut world, &scene);
         let hand = world.bodies.insert(
             RigidBodyBuilder::kinematic_position_based()
                 .pose(rpose(&home.to_isometry()))
                 .can_sleep(false),
         );
-        // The hand's and fingers' shapes, in the TCP frame.
-        let body = model.tcp.body;
         let reframe = model.tcp.offset.inverse();
-        let mut finger_shapes = Vec::new();
-        for link in model.links.iter().filter(|l| l.gripper) {
-            for c in &link.collisions {
-                let Some((shape, fix)) = shape_of(&c.shape) else {
-                    continue;
-                };
-                let (in_body, finger) = match link.attached_to {
-                    Attachment::Body(b) if b == body => (link.offset * c.origin * fix, None),
-                    Attachment::Body(_) => continue,
-                    Attachment::Gripper(k) => {
-                        let (b, pose) = model.gripper_joint_pose_in_body(k);
-                        if b != body {
-                            continue;
-                        }
-                        (
-                            pose * link.offset * c.origin * fix,
-                            Some((k, link.offset * c.origin * fix)),
-                        )
-                    }
-                };
-                let ch = world.colliders.insert_with_parent(
-                    ColliderBuilder::new(shape)
-                        .position(rpose(&(reframe * in_body)))
-                        .density(0.0)
-                        .friction(scene.arm_friction)
-                        .collision_groups(hand_groups()),
-                    hand,
-                    &mut world.bodies,
-                );
-                if let Some((k, post)) = finger {
-                    finger_shapes.push((body, ch, k, post));
-                }
-            }
-        }
-        let gripper = build_gripper(&model, &scene.gripper, &finger_shapes, &world, &reframe)?
+        let fingers = attach_hand_shapes(&mut world, hand, &model, &reframe, scene.arm_friction);
+        let gripper = build_gripper(&model, &scene.gripper, &fingers, &world, &reframe)?
             .ok_or_else(|| Error::InvalidParameter {
                 name: "hand",
                 value: model.name.clone(),
@@ -246,8 +242,7 @@ impl HandHeld {
             pristine: world.clone(),
             world,
             hand,
-            objects,
-            fixtures,
+            boxes,
             gripper,
             rng: ChaCha8Rng::seed_from_u64(0),
             unit: Normal::new(0.0, 1.0).map_err(|e| Error::InvalidParameter {
@@ -335,18 +330,16 @@ impl HandHeld {
             if let Some(rb) = self.world.bodies.get_mut(self.hand) {
                 rb.set_next_kinematic_position(rpose(&pose.to_isometry()));
             }
-            step_gripper(
-                &mut self.gripper,
-                &mut self.world,
-                self.hand,
-                &self.objects,
-                &self.scene.objects,
-                dt,
-            );
+            let scene = HandScene {
+                hand: self.hand,
+                objects: &self.boxes.objects,
+                specs: &self.scene.objects,
+            };
+            step_gripper(&mut self.gripper, &mut self.world, &scene, dt);
             self.world
                 .step(&mut self.pipeline, self.gravity, &self.integration);
             self.steps += 1;
-            for (i, h) in self.objects.iter().enumerate() {
+            for (i, h) in self.boxes.objects.iter().enumerate() {
                 let ok = self
                     .world
                     .bodies
@@ -373,25 +366,16 @@ impl HandHeld {
 
 impl Scene for HandHeld {
     fn object_pose(&self, i: usize) -> Option<Pose> {
-        let h = *self.objects.get(i)?;
-        self.world
-            .bodies
-            .get(h)
-            .map(|rb| Pose::from_isometry(&niso(rb.position())))
+        self.boxes.object_pose(&self.world, i)
     }
     fn object_velocity(&self, i: usize) -> Option<Vector3<f64>> {
-        let h = *self.objects.get(i)?;
-        self.world.bodies.get(h).map(|rb| nvec(rb.linvel()))
+        self.boxes.object_velocity(&self.world, i)
     }
     fn num_objects(&self) -> usize {
-        self.objects.len()
+        self.boxes.objects.len()
     }
     fn fixture_pose(&self, i: usize) -> Option<Pose> {
-        let h = *self.fixtures.get(i)?;
-        self.world
-            .bodies
-            .get(h)
-            .map(|rb| Pose::from_isometry(&niso(rb.position())))
+        self.boxes.fixture_pose(&self.world, i)
     }
     fn grasped_object(&self) -> Option<usize> {
         self.gripper.grasped()
@@ -437,22 +421,23 @@ impl Embodiment for HandHeld {
     }
 
     fn set_layout(&mut self, objects: &[Pose], fixtures: &[Pose]) -> Result<()> {
-        if objects.len() != self.objects.len() || fixtures.len() != self.fixtures.len() {
+        let b = &self.boxes;
+        if objects.len() != b.objects.len() || fixtures.len() != b.fixtures.len() {
             return Err(Error::InvalidParameter {
                 name: "layout",
                 value: format!("{} objects, {} fixtures", objects.len(), fixtures.len()),
                 reason: format!(
                     "the scene has {} objects and {} fixtures",
-                    self.objects.len(),
-                    self.fixtures.len()
+                    b.objects.len(),
+                    b.fixtures.len()
                 ),
             });
         }
-        for (h, p) in self
+        for (h, p) in b
             .objects
             .iter()
             .zip(objects)
-            .chain(self.fixtures.iter().zip(fixtures))
+            .chain(b.fixtures.iter().zip(fixtures))
         {
             if !p.is_finite() {
                 return Err(Error::InvalidParameter {
@@ -461,9 +446,7 @@ impl Embodiment for HandHeld {
                     reason: "poses must be finite".into(),
                 });
             }
-            if let Some(rb) = self.pristine.bodies.get_mut(*h) {
-                rb.set_position(rpose(&p.to_isometry()), true);
-            }
+            self.pristine.set_pose(*h, p);
         }
         for (o, p) in self.scene.objects.iter_mut().zip(objects) {
             o.pose = *p;

@@ -30,7 +30,7 @@ use super::expert::{Phase, PickPlace};
 use super::pose_xyz_yaw;
 use super::scene::Container;
 use super::Layout;
-use crate::rapier_plant::{BoxObject, Fixture};
+use crate::rapier::{BoxObject, Fixture};
 
 /// Marker size (x, y, length), m.
 pub(crate) const MARKER: [f64; 3] = [0.02, 0.02, 0.12];

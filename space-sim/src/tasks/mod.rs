@@ -73,7 +73,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use space_core::Pose;
 
-use crate::rapier_plant::{BoxObject, Fixture, RapierPlantConfig};
+use crate::rapier::{BoxObject, Fixture, RapierPlantConfig};
 use crate::{Error, Result};
 
 /// The six tasks (see the [module docs](self)).

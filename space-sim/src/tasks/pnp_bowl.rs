@@ -23,7 +23,7 @@ use super::expert::{Phase, PickPlace};
 use super::pose_xyz_yaw;
 use super::scene::Container;
 use super::Layout;
-use crate::rapier_plant::{BoxObject, Fixture};
+use crate::rapier::{BoxObject, Fixture};
 
 /// Toy size, m.
 pub(crate) const TOY: [f64; 3] = [0.045, 0.045, 0.055];

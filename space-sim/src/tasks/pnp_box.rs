@@ -19,7 +19,7 @@ use space_core::Pose;
 
 use super::expert::{Phase, PickPlace};
 use super::pose_xyz_yaw;
-use crate::rapier_plant::{BoxObject, Fixture};
+use crate::rapier::{BoxObject, Fixture};
 
 /// Box edge, m.
 pub(crate) const EDGE: f64 = 0.05;

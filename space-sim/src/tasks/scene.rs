@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use space_core::Pose;
 
-use crate::rapier_plant::Fixture;
+use crate::rapier::Fixture;
 
 /// A square, open-topped container of fixed boxes standing on the table: a
 /// floor slab and four walls on it.

@@ -18,7 +18,7 @@ use space_core::Pose;
 
 use super::expert::{Phase, PickPlace};
 use super::{pose_xyz_yaw, Scene};
-use crate::rapier_plant::{BoxObject, Fixture};
+use crate::rapier::{BoxObject, Fixture};
 
 /// Small cube edge, m.
 pub(crate) const SMALL: f64 = 0.045;

@@ -20,7 +20,7 @@ use space_core::Pose;
 
 use super::expert::{Orient, Phase, Target};
 use super::{pose_xyz_yaw, Layout, Scene};
-use crate::rapier_plant::{BoxObject, Fixture};
+use crate::rapier::{BoxObject, Fixture};
 
 /// Slab size, m.
 pub(crate) const SLAB: [f64; 3] = [0.10, 0.10, 0.02];
