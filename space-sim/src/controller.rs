@@ -518,15 +518,12 @@ impl<const N: usize> Ur5Controller<N> {
             value: String::new(),
             reason: e.to_string(),
         })?;
-        let limits = DiffIkLimits::new(
-            model.lower_limits().iter().copied().collect(),
-            model.upper_limits().iter().copied().collect(),
-            gains.qd_max.clone(),
-        )
-        .map_err(|e| Error::InvalidParameter {
-            name: "joint limits",
-            value: String::new(),
-            reason: e.to_string(),
+        let limits = DiffIkLimits::from_model(model, gains.qd_max.clone()).map_err(|e| {
+            Error::InvalidParameter {
+                name: "joint limits",
+                value: String::new(),
+                reason: e.to_string(),
+            }
         })?;
         Ok(Self {
             kp: SVector::from_column_slice(&gains.kp),

@@ -183,6 +183,62 @@ pub enum Error {
         /// What was detected.
         reason: String,
     },
+    /// The differential-IK QP was built for a joint count it does not
+    /// support (0, or above [`MAX_JOINTS`](crate::diffik_qp::MAX_JOINTS)).
+    #[error("joint count {count} is outside 1..={max}", max = crate::diffik_qp::MAX_JOINTS)]
+    InvalidJointCount {
+        /// The joint count asked for.
+        count: usize,
+    },
+    /// A [`DiffIkParams`](crate::diffik_qp::DiffIkParams) field is out of
+    /// range.
+    #[error("invalid diff-IK parameter `{field}`: {reason}")]
+    InvalidDiffIkParameter {
+        /// The offending field.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// The joint limits given to the differential-IK QP are inconsistent.
+    #[error("invalid joint limits at joint {joint}: {reason}")]
+    InvalidJointLimits {
+        /// Joint index (0-based).
+        joint: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// An input of the differential-IK QP has the wrong shape.
+    #[error("dimension mismatch for {what}: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// Which input.
+        what: &'static str,
+        /// The expected size.
+        expected: usize,
+        /// The size received.
+        got: usize,
+    },
+    /// An input of the differential-IK QP contains NaN or ±∞.
+    #[error("non-finite value in {what} at index {index}")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// Flat index of the first bad element (column-major for the Jacobian).
+        index: usize,
+    },
+    /// Finite inputs whose intermediate results overflow (|J| or |dx| near
+    /// `f64::MAX` in the differential-IK QP's normal equations).
+    #[error("{what} overflow (inputs too large)")]
+    Overflow {
+        /// What overflowed.
+        what: &'static str,
+    },
+    /// The QP solver (clarabel) rejected the problem setup or a data update
+    /// (a bug in `diffik_qp`).
+    #[error("clarabel: {reason}")]
+    QpSolver {
+        /// What was rejected.
+        reason: &'static str,
+    },
     /// An error from `space-core` (adapter, calibration, datasets).
     #[error(transparent)]
     Core(#[from] space_core::Error),
@@ -190,3 +246,41 @@ pub enum Error {
 
 /// `Result` with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diff_ik_messages_are_unchanged_by_the_fold() {
+        let cases = [
+            (
+                Error::InvalidJointCount { count: 8 },
+                "joint count 8 is outside 1..=7",
+            ),
+            (
+                Error::InvalidDiffIkParameter {
+                    field: "dt",
+                    reason: "must be finite and > 0",
+                },
+                "invalid diff-IK parameter `dt`: must be finite and > 0",
+            ),
+            (
+                Error::Overflow {
+                    what: "normal equations",
+                },
+                "normal equations overflow (inputs too large)",
+            ),
+            (
+                Error::QpSolver {
+                    reason: "settings rejected",
+                },
+                "clarabel: settings rejected",
+            ),
+        ];
+        for (e, text) in cases {
+            assert_eq!(e.to_string(), text);
+            assert!(std::error::Error::source(&e).is_none());
+        }
+    }
+}
