@@ -74,6 +74,46 @@ fn check_scale(scale: f64) -> Result<()> {
     }
 }
 
+/// A gain set with its unscaled values: the gains in force are `base × s`
+/// for the last scale `s` set (1 at first; see [`Controller::set_kp_scale`]
+/// and [`Controller::set_kd_scale`]).
+#[derive(Clone, Copy, Debug)]
+struct Scaled<V> {
+    base: V,
+    value: V,
+}
+
+impl<V: Copy + std::ops::Mul<f64, Output = V>> Scaled<V> {
+    fn new(base: V) -> Self {
+        Self { base, value: base }
+    }
+
+    /// Puts `base × scale` in force (`scale` in (0, 20]).
+    fn set_scale(&mut self, scale: f64) -> Result<()> {
+        check_scale(scale)?;
+        self.value = self.base * scale;
+        Ok(())
+    }
+}
+
+/// A controller's [`ControllerInfo`]: its name and its gains in force, by
+/// name.
+fn info_of<const K: usize>(name: &str, gains: [(&str, Vec<f64>); K]) -> ControllerInfo {
+    let mut info = ControllerInfo {
+        name: name.into(),
+        ..Default::default()
+    };
+    for (key, values) in gains {
+        info.gains.insert(key.into(), values);
+    }
+    info
+}
+
+/// The entries of a gain vector (or a diagonal), in order.
+fn entries<'a>(v: impl IntoIterator<Item = &'a f64>) -> Vec<f64> {
+    v.into_iter().copied().collect()
+}
+
 /// Orientation error `log(R_target R_currentᵀ)` as a rotation vector, base frame.
 fn rot_error(target: &Pose, current: &Pose) -> Vector3<f64> {
     current.delta_to(target).ang
@@ -151,11 +191,10 @@ impl Default for DroidGains {
 #[derive(Clone, Debug)]
 pub struct DroidController<const N: usize> {
     gains: DroidGains,
-    kq: SVector<f64, N>,
-    kqd: SVector<f64, N>,
-    kx: SMatrix<f64, 6, 6>,
-    kxd: SMatrix<f64, 6, 6>,
-    kp_scale: f64,
+    kq: Scaled<SVector<f64, N>>,
+    kqd: Scaled<SVector<f64, N>>,
+    kx: Scaled<SMatrix<f64, 6, 6>>,
+    kxd: Scaled<SMatrix<f64, 6, 6>>,
     q_des: SVector<f64, N>,
 }
 
@@ -182,17 +221,14 @@ impl<const N: usize> DroidController<N> {
                 reason: "gains must be finite and >= 0".into(),
             });
         }
-        let mut c = Self {
-            kq: SVector::from_column_slice(&gains.kq),
-            kqd: SVector::from_column_slice(&gains.kqd),
-            kx: SMatrix::from_diagonal(&Vec6::from_column_slice(&gains.kx)),
-            kxd: SMatrix::from_diagonal(&Vec6::from_column_slice(&gains.kxd)),
+        Ok(Self {
+            kq: Scaled::new(SVector::from_column_slice(&gains.kq)),
+            kqd: Scaled::new(SVector::from_column_slice(&gains.kqd)),
+            kx: Scaled::new(SMatrix::from_diagonal(&Vec6::from_column_slice(&gains.kx))),
+            kxd: Scaled::new(SMatrix::from_diagonal(&Vec6::from_column_slice(&gains.kxd))),
             gains,
-            kp_scale: 1.0,
             q_des: SVector::zeros(),
-        };
-        c.set_kp_scale(1.0)?;
-        Ok(c)
+        })
     }
 }
 
@@ -222,8 +258,10 @@ impl<const N: usize> Controller<N> for DroidController<N> {
     ) -> SVector<f64, N> {
         let j = model.tcp_jacobian(q);
         let dq = self.q_des - q;
-        let k = SMatrix::<f64, N, N>::from_diagonal(&self.kq) + j.transpose() * self.kx * j;
-        let d = SMatrix::<f64, N, N>::from_diagonal(&self.kqd) + j.transpose() * self.kxd * j;
+        let k =
+            SMatrix::<f64, N, N>::from_diagonal(&self.kq.value) + j.transpose() * self.kx.value * j;
+        let d = SMatrix::<f64, N, N>::from_diagonal(&self.kqd.value)
+            + j.transpose() * self.kxd.value * j;
         k * dq - d * qd + model.gravity_torque(q)
     }
 
@@ -233,35 +271,25 @@ impl<const N: usize> Controller<N> for DroidController<N> {
     }
 
     fn set_kp_scale(&mut self, scale: f64) -> Result<()> {
-        check_scale(scale)?;
-        self.kp_scale = scale;
-        self.kq = SVector::from_column_slice(&self.gains.kq) * scale;
-        self.kx = SMatrix::from_diagonal(&Vec6::from_column_slice(&self.gains.kx)) * scale;
-        Ok(())
+        self.kq.set_scale(scale)?;
+        self.kx.set_scale(scale)
     }
 
     fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
-        check_scale(scale)?;
-        self.kqd = SVector::from_column_slice(&self.gains.kqd) * scale;
-        self.kxd = SMatrix::from_diagonal(&Vec6::from_column_slice(&self.gains.kxd)) * scale;
-        Ok(())
+        self.kqd.set_scale(scale)?;
+        self.kxd.set_scale(scale)
     }
 
     fn info(&self) -> ControllerInfo {
-        let mut info = ControllerInfo {
-            name: "droid_hybrid_joint_impedance".into(),
-            ..Default::default()
-        };
-        let s = self.kp_scale;
-        info.gains
-            .insert("kq".into(), self.gains.kq.iter().map(|v| v * s).collect());
-        info.gains
-            .insert("kqd".into(), self.kqd.iter().copied().collect());
-        info.gains
-            .insert("kx".into(), self.gains.kx.iter().map(|v| v * s).collect());
-        info.gains
-            .insert("kxd".into(), self.kxd.diagonal().iter().copied().collect());
-        info
+        info_of(
+            "droid_hybrid_joint_impedance",
+            [
+                ("kq", entries(&self.kq.value)),
+                ("kqd", entries(&self.kqd.value)),
+                ("kx", entries(&self.kx.value.diagonal())),
+                ("kxd", entries(&self.kxd.value.diagonal())),
+            ],
+        )
     }
 }
 
@@ -280,6 +308,20 @@ pub struct OscGains {
     pub kp_null: f64,
 }
 
+impl OscGains {
+    /// The stiffness per axis `[x, y, z, rx, ry, rz]`, 1/s².
+    fn stiffness(&self) -> Vec6 {
+        Vec6::new(
+            self.kp_pos[0],
+            self.kp_pos[1],
+            self.kp_pos[2],
+            self.kp_ori[0],
+            self.kp_ori[1],
+            self.kp_ori[2],
+        )
+    }
+}
+
 impl Default for OscGains {
     fn default() -> Self {
         Self {
@@ -295,9 +337,8 @@ impl Default for OscGains {
 #[derive(Clone, Debug)]
 pub struct OscController<const N: usize> {
     gains: OscGains,
-    kp: Vec6,
-    kd: Vec6,
-    kp_scale: f64,
+    kp: Scaled<Vec6>,
+    kd: Scaled<Vec6>,
     target: Pose,
     q_null: SVector<f64, N>,
 }
@@ -318,20 +359,12 @@ impl<const N: usize> OscController<N> {
                 reason: "must be finite and >= 0".into(),
             });
         }
-        let kp0 = Vec6::new(
-            gains.kp_pos[0],
-            gains.kp_pos[1],
-            gains.kp_pos[2],
-            gains.kp_ori[0],
-            gains.kp_ori[1],
-            gains.kp_ori[2],
-        );
+        let kp0 = gains.stiffness();
         let kd = kp0.map(|k| 2.0 * k.sqrt() * gains.damping_ratio);
         Ok(Self {
             gains,
-            kp: kp0,
-            kd,
-            kp_scale: 1.0,
+            kp: Scaled::new(kp0),
+            kd: Scaled::new(kd),
             target: Pose::identity(),
             q_null: SVector::zeros(),
         })
@@ -377,7 +410,7 @@ impl<const N: usize> Controller<N> for OscController<N> {
             e[i + 3] = eo[i];
         }
         let xd = j * qd;
-        let f = lambda * (self.kp.component_mul(&e) - self.kd.component_mul(&xd));
+        let f = lambda * (self.kp.value.component_mul(&e) - self.kd.value.component_mul(&xd));
         let tau_task = j.transpose() * f;
         // Nullspace posture: N = I − Jᵀ J̄ᵀ, J̄ = M⁻¹ Jᵀ Λ.
         let jbar = m_inv * j.transpose() * lambda;
@@ -394,46 +427,23 @@ impl<const N: usize> Controller<N> for OscController<N> {
     }
 
     fn set_kp_scale(&mut self, scale: f64) -> Result<()> {
-        check_scale(scale)?;
-        self.kp_scale = scale;
-        self.kp = Vec6::new(
-            self.gains.kp_pos[0],
-            self.gains.kp_pos[1],
-            self.gains.kp_pos[2],
-            self.gains.kp_ori[0],
-            self.gains.kp_ori[1],
-            self.gains.kp_ori[2],
-        ) * scale;
-        Ok(())
+        self.kp.set_scale(scale)
     }
 
+    /// Kd × `scale` (the damping from the unscaled Kp and ζ, times `scale`).
     fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
-        check_scale(scale)?;
-        let g = &self.gains;
-        let kp0 = Vec6::new(
-            g.kp_pos[0],
-            g.kp_pos[1],
-            g.kp_pos[2],
-            g.kp_ori[0],
-            g.kp_ori[1],
-            g.kp_ori[2],
-        );
-        self.kd = kp0.map(|k| 2.0 * k.sqrt() * g.damping_ratio * scale);
-        Ok(())
+        self.kd.set_scale(scale)
     }
 
     fn info(&self) -> ControllerInfo {
-        let mut info = ControllerInfo {
-            name: "osc".into(),
-            ..Default::default()
-        };
-        info.gains
-            .insert("kp".into(), self.kp.iter().copied().collect());
-        info.gains
-            .insert("kd".into(), self.kd.iter().copied().collect());
-        info.gains
-            .insert("kp_null".into(), vec![self.gains.kp_null]);
-        info
+        info_of(
+            "osc",
+            [
+                ("kp", entries(&self.kp.value)),
+                ("kd", entries(&self.kd.value)),
+                ("kp_null", vec![self.gains.kp_null]),
+            ],
+        )
     }
 }
 
@@ -470,9 +480,8 @@ impl Default for Ur5Gains {
 #[derive(Debug)]
 pub struct Ur5Controller<const N: usize> {
     gains: Ur5Gains,
-    kp: SVector<f64, N>,
-    kd: SVector<f64, N>,
-    kp_scale: f64,
+    kp: Scaled<SVector<f64, N>>,
+    kd: Scaled<SVector<f64, N>>,
     qp: DiffIkQp,
     limits: DiffIkLimits,
     target: Pose,
@@ -526,10 +535,9 @@ impl<const N: usize> Ur5Controller<N> {
             }
         })?;
         Ok(Self {
-            kp: SVector::from_column_slice(&gains.kp),
-            kd: SVector::from_column_slice(&gains.kd),
+            kp: Scaled::new(SVector::from_column_slice(&gains.kp)),
+            kd: Scaled::new(SVector::from_column_slice(&gains.kd)),
             gains,
-            kp_scale: 1.0,
             qp,
             limits,
             target: Pose::identity(),
@@ -584,8 +592,8 @@ impl<const N: usize> Controller<N> for Ur5Controller<N> {
         let s = (self.t_in / period).min(1.0);
         let q_ref = self.q_from + (self.q_to - self.q_from) * s;
         let qd_ref = (self.q_to - self.q_from) / period;
-        self.kp.component_mul(&(q_ref - q))
-            + self.kd.component_mul(&(qd_ref - qd))
+        self.kp.value.component_mul(&(q_ref - q))
+            + self.kd.value.component_mul(&(qd_ref - qd))
             + model.gravity_torque(q)
     }
 
@@ -599,32 +607,23 @@ impl<const N: usize> Controller<N> for Ur5Controller<N> {
     }
 
     fn set_kp_scale(&mut self, scale: f64) -> Result<()> {
-        check_scale(scale)?;
-        self.kp_scale = scale;
-        self.kp = SVector::from_column_slice(&self.gains.kp) * scale;
-        Ok(())
+        self.kp.set_scale(scale)
     }
 
     fn set_kd_scale(&mut self, scale: f64) -> Result<()> {
-        check_scale(scale)?;
-        self.kd = SVector::from_column_slice(&self.gains.kd) * scale;
-        Ok(())
+        self.kd.set_scale(scale)
     }
 
     fn info(&self) -> ControllerInfo {
-        let mut info = ControllerInfo {
-            name: "ur5_qp_diffik_joint_pd".into(),
-            ..Default::default()
-        };
-        info.gains
-            .insert("kp".into(), self.kp.iter().copied().collect());
-        info.gains
-            .insert("kd".into(), self.kd.iter().copied().collect());
-        info.gains
-            .insert("ik_rate_hz".into(), vec![self.gains.ik_rate_hz]);
-        info.gains
-            .insert("ik_gain".into(), vec![self.gains.ik_gain]);
-        info
+        info_of(
+            "ur5_qp_diffik_joint_pd",
+            [
+                ("kp", entries(&self.kp.value)),
+                ("kd", entries(&self.kd.value)),
+                ("ik_rate_hz", vec![self.gains.ik_rate_hz]),
+                ("ik_gain", vec![self.gains.ik_gain]),
+            ],
+        )
     }
 }
 
@@ -688,6 +687,14 @@ impl<const N: usize> AnyController<N> {
             Self::Ur5(c) => c.as_mut(),
         }
     }
+
+    fn inner_ref(&self) -> &dyn Controller<N> {
+        match self {
+            Self::Droid(c) => c,
+            Self::Osc(c) => c,
+            Self::Ur5(c) => c.as_ref(),
+        }
+    }
 }
 
 impl<const N: usize> Controller<N> for AnyController<N> {
@@ -718,10 +725,6 @@ impl<const N: usize> Controller<N> for AnyController<N> {
         self.inner().set_kd_scale(scale)
     }
     fn info(&self) -> ControllerInfo {
-        match self {
-            Self::Droid(c) => c.info(),
-            Self::Osc(c) => c.info(),
-            Self::Ur5(c) => c.info(),
-        }
+        self.inner_ref().info()
     }
 }
