@@ -11,8 +11,10 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// Reading a file failed.
-    #[error("{}: cannot read: {source}", path.display())]
+    /// Reading a file failed. The message names the file; the I/O error is
+    /// the [`source`](std::error::Error::source) (not repeated in the
+    /// message, so a printed error chain shows it once).
+    #[error("{}: cannot read", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -250,6 +252,46 @@ pub type Result<T> = std::result::Result<T, Error>;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The chain as anyhow's `{:#}` prints it: each error's message, then
+    /// its sources', joined by ": ".
+    fn chain(e: &dyn std::error::Error) -> String {
+        let mut out = e.to_string();
+        let mut cur = e.source();
+        while let Some(s) = cur {
+            out.push_str(": ");
+            out.push_str(&s.to_string());
+            cur = s.source();
+        }
+        out
+    }
+
+    #[test]
+    fn an_io_error_chain_prints_its_cause_once() {
+        let e = Error::Io {
+            path: PathBuf::from("/robots/arm.urdf"),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "disk on fire"),
+        };
+        let printed = chain(&e);
+        assert_eq!(printed.matches("disk on fire").count(), 1, "{printed}");
+        assert_eq!(printed, "/robots/arm.urdf: cannot read: disk on fire");
+        // The message alone names the file, not the cause.
+        assert!(!e.to_string().contains("disk on fire"));
+    }
+
+    #[test]
+    fn a_core_error_is_transparent_and_printed_once() {
+        let core = space_core::Error::ArmFault {
+            reason: "joint 3 overheated".into(),
+        };
+        let e = Error::from(core);
+        let printed = chain(&e);
+        assert_eq!(
+            printed.matches("joint 3 overheated").count(),
+            1,
+            "{printed}"
+        );
+    }
 
     #[test]
     fn diff_ik_messages_are_unchanged_by_the_fold() {
