@@ -83,6 +83,7 @@ impl Default for SimArmConfig {
 
 /// What a simulated arm observes at a tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[must_use]
 pub struct ArmObs<const N: usize> {
     /// Measured TCP pose, base frame.
     pub tcp_to_base: Pose,

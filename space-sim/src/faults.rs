@@ -107,6 +107,7 @@ impl FaultPlan {
     /// readings, all readings missing for 0.2 s at 1.5 s, a 150 ms latency
     /// spike for 0.5 s at 2 s, torques capped at 30 % for 0.4 s at 3 s, and a
     /// slip 0.5 s after the first grasp.
+    #[must_use]
     pub fn standard() -> Self {
         Self {
             dropout_prob: 0.05,

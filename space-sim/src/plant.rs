@@ -36,6 +36,7 @@ pub struct Payload {
 impl Payload {
     /// A solid box of `mass` kg and full edge lengths `size` (m), centred
     /// at the TCP.
+    #[must_use]
     pub fn solid_box(mass: f64, size: Vector3<f64>) -> Self {
         let (x2, y2, z2) = (size.x * size.x, size.y * size.y, size.z * size.z);
         Self {

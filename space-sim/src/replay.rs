@@ -144,6 +144,7 @@ pub fn record_teleop<A: Arm>(
 
 /// Tracking error of a replay against the recorded trajectory.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[must_use]
 pub struct ReplayError {
     /// Mean position error over the steps, mm.
     pub mean_pos_mm: f64,

@@ -64,6 +64,7 @@ pub struct ChainSpec {
 
 impl ChainSpec {
     /// A chain from `base` through `flange` to `tcp`.
+    #[must_use]
     pub fn new(base: impl Into<String>, flange: impl Into<String>, tcp: impl Into<String>) -> Self {
         Self {
             base: base.into(),

@@ -159,11 +159,13 @@ impl Phase {
         }
     }
     /// Slow moves.
+    #[must_use]
     pub(crate) fn slow(mut self) -> Self {
         self.slow = true;
         self
     }
     /// Orientation rule.
+    #[must_use]
     pub(crate) fn orient(mut self, o: Orient) -> Self {
         self.orient = o;
         self

@@ -123,6 +123,7 @@ impl HandParams {
 
 /// What the hand-held gripper observes at a tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[must_use]
 pub struct HandObs {
     /// Tracked TCP pose (with tracking noise), base frame.
     pub tcp_to_base: Pose,

@@ -33,6 +33,7 @@ use crate::{Error, Result};
 /// hand. Object and goal poses are the simulator's true state; the TCP pose
 /// is the arm's measurement (with the unit's sensor noise).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[must_use]
 pub struct TaskObs {
     /// The task.
     pub task: TaskKind,
