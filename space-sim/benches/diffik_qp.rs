@@ -11,42 +11,17 @@
 //! Before criterion runs, a counting allocator reports heap allocations per solve and a
 //! plain timing loop reports p50/p99/max, which matter for a real-time tick.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DMatrix, DVector};
 use space_sim::diffik_qp::{DiffIkLimits, DiffIkMethod, DiffIkParams, DiffIkQp};
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-static BYTES: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        BYTES.fetch_add(layout.size(), Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        BYTES.fetch_add(new_size, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+mod common;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: common::Counting = common::Counting;
 
 /// SplitMix64.
 struct Rng(u64);
@@ -137,10 +112,7 @@ fn report_allocs_and_tails() {
         }
         let reps = 2000;
         let mut times = Vec::with_capacity(reps);
-        let (a0, b0) = (
-            ALLOCS.load(Ordering::Relaxed),
-            BYTES.load(Ordering::Relaxed),
-        );
+        let (a0, b0) = common::counts();
         let mut iters = 0u64;
         // [Unconstrained, QpPolished, Qp, ClippedDls, other]; no allocation in the loop.
         let mut methods = [0usize; 5];
@@ -165,10 +137,7 @@ fn report_allocs_and_tails() {
                 _ => 4,
             }] += 1;
         }
-        let (a1, b1) = (
-            ALLOCS.load(Ordering::Relaxed),
-            BYTES.load(Ordering::Relaxed),
-        );
+        let (a1, b1) = common::counts();
         let allocs = (a1 - a0) as f64 / reps as f64;
         let bytes = (b1 - b0) as f64 / reps as f64;
         times.sort_by(f64::total_cmp);

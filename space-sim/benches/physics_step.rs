@@ -18,55 +18,21 @@
 //! URDF) is measured in the same run by `bench/anchors.sh`; the comparison is
 //! in BENCHMARKS.md.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{SVector, Vector3};
+use space_sim::arm::FR3_HOME;
 use space_sim::model::{GripperInertia, NominalModel, RobotModel};
 use space_sim::plant::JointPlant;
 use space_sim::rapier::{BoxObject, RapierPlant, RapierPlantConfig};
 use space_sim::HardwareUnit;
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-static BYTES: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        BYTES.fetch_add(layout.size(), Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        BYTES.fetch_add(new_size, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+mod common;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-const HOME: [f64; 7] = [
-    0.0,
-    -std::f64::consts::FRAC_PI_4,
-    0.0,
-    -3.0 * std::f64::consts::FRAC_PI_4,
-    0.0,
-    std::f64::consts::FRAC_PI_2,
-    std::f64::consts::FRAC_PI_4,
-];
+static GLOBAL: common::Counting = common::Counting;
 
 struct Scene {
     plant: RapierPlant<7>,
@@ -93,7 +59,7 @@ fn scene(substeps: usize, iterations: usize, ccd: bool) -> Scene {
     };
     let mut plant =
         RapierPlant::<7>::new(&model, HardwareUnit::fr3_unit_1(), config).expect("plant");
-    let home = SVector::from(HOME);
+    let home = SVector::from(FR3_HOME);
     plant.reset(&home).expect("reset");
     let tau = nominal.gravity_torque(&home);
     // Let the box settle into resting contact.
@@ -131,10 +97,7 @@ fn report_sim_second() {
     for (name, k, i, ccd, with_g) in cases() {
         let mut s = scene(k, i, ccd);
         let seconds = 5;
-        let (a0, b0) = (
-            ALLOCS.load(Ordering::Relaxed),
-            BYTES.load(Ordering::Relaxed),
-        );
+        let (a0, b0) = common::counts();
         let mut per_second = Vec::new();
         for _ in 0..seconds {
             let t = Instant::now();
@@ -143,10 +106,7 @@ fn report_sim_second() {
             }
             per_second.push(t.elapsed().as_secs_f64() * 1e3);
         }
-        let (a1, b1) = (
-            ALLOCS.load(Ordering::Relaxed),
-            BYTES.load(Ordering::Relaxed),
-        );
+        let (a1, b1) = common::counts();
         per_second.sort_by(f64::total_cmp);
         let median = per_second[per_second.len() / 2];
         let steps = (seconds * 1000) as f64;

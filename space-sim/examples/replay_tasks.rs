@@ -7,8 +7,12 @@
 //! `cargo run --release -p space-sim --example replay_tasks -- [task] [N]`
 use rand::SeedableRng;
 use space_core::calib::CalibParams;
+use space_core::dataset::Episode;
 use space_core::AdapterParams;
-use space_sim::robots::ArmSpec;
+use space_sim::arm::SimArm;
+use space_sim::controller::AnyController;
+use space_sim::replay::calibrate_at_home;
+use space_sim::robots::{AnyPlant, ArmSpec};
 use space_sim::tasks::expert::{Expert, ExpertParams};
 use space_sim::tasks::record::{replay_commands, replay_deltas, rollout_expert};
 use space_sim::tasks::{Task, TaskEnv, TaskKind};
@@ -64,39 +68,11 @@ fn main() {
     ];
     for (name, spec, ur5) in targets {
         let t0 = std::time::Instant::now();
-        let (mut c_ok, mut d_ok, mut c_err, mut d_err) = (0, 0, 0.0, 0.0);
-        macro_rules! go {
-            ($env:expr) => {{
-                let env = &mut $env;
-                let home = env.embodiment().home();
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-                let (mut adapter, _) = space_sim::replay::calibrate(
-                    env.embodiment_mut(),
-                    &CalibParams::default(),
-                    &AdapterParams::default(),
-                    &mut rng,
-                    |a, _| {
-                        a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                            reason: e.to_string(),
-                        })
-                    },
-                )
-                .unwrap();
-                for ep in &eps {
-                    let c = replay_commands(env, ep, ep.meta.seed + 1000).unwrap();
-                    let d = replay_deltas(env, ep, &mut adapter, ep.meta.seed + 1000).unwrap();
-                    c_ok += c.success as u32;
-                    d_ok += d.success as u32;
-                    c_err += c.error.mean_pos_mm;
-                    d_err += d.error.mean_pos_mm;
-                }
-            }};
-        }
-        if ur5 {
-            go!(TaskEnv::ur5(task.clone(), &spec).unwrap());
+        let (c_ok, d_ok, c_err, d_err) = if ur5 {
+            replay_all(&mut TaskEnv::ur5(task.clone(), &spec).unwrap(), &eps)
         } else {
-            go!(TaskEnv::fr3(task.clone(), &spec).unwrap());
-        }
+            replay_all(&mut TaskEnv::fr3(task.clone(), &spec).unwrap(), &eps)
+        };
         println!(
             "{kind} on {name}: commands {c_ok}/{n} ({:.1} mm), deltas+adapter {d_ok}/{n} ({:.1} mm)  [{:.1} s]",
             c_err / n as f64,
@@ -104,4 +80,27 @@ fn main() {
             t0.elapsed().as_secs_f64()
         );
     }
+}
+
+/// `eps` replayed on `env` by their commands open-loop and by their Δp
+/// through an adapter calibrated on its arm (from its home pose): successes
+/// by commands and by Δp, and the summed mean position errors (mm) of each.
+fn replay_all<const N: usize>(
+    env: &mut TaskEnv<SimArm<N, AnyPlant<N>, AnyController<N>>>,
+    eps: &[Episode],
+) -> (u32, u32, f64, f64) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (calib, params) = (CalibParams::default(), AdapterParams::default());
+    let (mut adapter, _) =
+        calibrate_at_home(env.embodiment_mut(), &calib, &params, &mut rng).unwrap();
+    let (mut c_ok, mut d_ok, mut c_err, mut d_err) = (0, 0, 0.0, 0.0);
+    for ep in eps {
+        let c = replay_commands(env, ep, ep.meta.seed + 1000).unwrap();
+        let d = replay_deltas(env, ep, &mut adapter, ep.meta.seed + 1000).unwrap();
+        c_ok += c.success as u32;
+        d_ok += d.success as u32;
+        c_err += c.error.mean_pos_mm;
+        d_err += d.error.mean_pos_mm;
+    }
+    (c_ok, d_ok, c_err, d_err)
 }

@@ -45,6 +45,18 @@ impl Payload {
             inertia_diag: Vector3::new(y2 + z2, x2 + z2, x2 + y2) * (mass / 12.0),
         }
     }
+
+    /// Refuses a mass outside [0, 50) kg (or non-finite).
+    pub(crate) fn check_mass(&self) -> Result<()> {
+        if self.mass.is_finite() && self.mass >= 0.0 && self.mass < 50.0 {
+            return Ok(());
+        }
+        Err(Error::InvalidParameter {
+            name: "payload.mass",
+            value: self.mass.to_string(),
+            reason: "must be in [0, 50) kg".into(),
+        })
+    }
 }
 
 /// Joint-level physics driven by a torque controller (see the module docs).
@@ -272,13 +284,7 @@ impl<const N: usize> JointPlant<N> for NominalPlant<N> {
 
     fn set_payload(&mut self, payload: Option<Payload>) -> Result<()> {
         if let Some(p) = payload {
-            if !(p.mass.is_finite() && p.mass >= 0.0 && p.mass < 50.0) {
-                return Err(Error::InvalidParameter {
-                    name: "payload.mass",
-                    value: p.mass.to_string(),
-                    reason: "must be in [0, 50) kg".into(),
-                });
-            }
+            p.check_mass()?;
         }
         self.payload = payload;
         Ok(())

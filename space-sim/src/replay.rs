@@ -1,7 +1,9 @@
 //! Calibration, recording and replay on simulated robots.
 //!
 //! - [`calibrate`]: run the `space-core` calibration motion on any arm
-//!   (resetting to its home pose before each trajectory) and fit the adapter.
+//!   (resetting to its home pose before each trajectory) and fit the adapter;
+//!   [`calibrate_at_home`] does it on a simulated arm, reset to
+//!   [`SimArm::home`].
 //! - [`record_teleop`]: a scripted teleoperator that closes the loop in
 //!   *command* space through a list of waypoints, as a person would: on a
 //!   compliant robot its recorded commands are larger than the motion.
@@ -24,6 +26,9 @@ use space_core::{
     Vec6,
 };
 
+use crate::arm::SimArm;
+use crate::controller::Controller;
+use crate::plant::JointPlant;
 use crate::Result;
 
 /// Run the paper's calibration motion on `arm` and fit the adapter.
@@ -43,6 +48,28 @@ where
     let data = run_calibration(arm, &calib.check()?, 0.0, rng, reset)?;
     let (a, _fit) = ActionAdapter::calibrate(data.pairs(), adapter.check()?)?;
     Ok((a, data))
+}
+
+/// [`calibrate`] on a simulated arm, reset to its home pose
+/// ([`SimArm::home`]) at rest before each calibration trajectory (a failed
+/// reset is an arm fault).
+pub fn calibrate_at_home<const N: usize, P, C, R>(
+    arm: &mut SimArm<N, P, C>,
+    calib: &CalibParams,
+    adapter: &AdapterParams,
+    rng: &mut R,
+) -> Result<(ActionAdapter, CalibrationData)>
+where
+    P: JointPlant<N>,
+    C: Controller<N>,
+    R: Rng + ?Sized,
+{
+    let home = arm.home();
+    calibrate(arm, calib, adapter, rng, |a, _| {
+        a.reset(&home).map_err(|e| space_core::Error::ArmFault {
+            reason: e.to_string(),
+        })
+    })
 }
 
 /// Waypoint-following teleoperator settings.

@@ -30,27 +30,24 @@ fn check_mass_matrix<const N: usize>(
     nominal: &NominalModel<N>,
     seed: u64,
 ) -> f64 {
-    let mut rng = rng(seed);
-    let mut max_err = 0.0_f64;
-    for _ in 0..CONFIGS {
-        let q = random_q::<N>(model, &mut rng);
-        let m = nominal.mass_matrix(&q);
+    max_over_configs(model, seed, CONFIGS, |q, rng| {
+        let m = nominal.mass_matrix(q);
         assert!((m - m.transpose()).amax() < 1e-14, "not symmetric");
         assert!(m.cholesky().is_some(), "not positive definite at {q:?}");
-        let g = nominal.gravity_torque(&q);
+        let g = nominal.gravity_torque(q);
         let zero = SVector::<f64, N>::zeros();
+        let mut max_err = 0.0_f64;
         for i in 0..N {
             let mut e = zero;
             e[i] = 1.0;
-            let col = nominal.inverse_dynamics(&q, &zero, &e) - g;
+            let col = nominal.inverse_dynamics(q, &zero, &e) - g;
             max_err = max_err.max((col - m.column(i)).amax());
         }
-        let qd = random_vec::<N>(&mut rng, 2.0);
-        let ke = nominal.kinetic_energy(&q, &qd);
+        let qd = random_vec::<N>(rng, 2.0);
+        let ke = nominal.kinetic_energy(q, &qd);
         let quad = 0.5 * (qd.transpose() * m * qd)[0];
-        max_err = max_err.max((ke - quad).abs());
-    }
-    max_err
+        max_err.max((ke - quad).abs())
+    })
 }
 
 #[test]
@@ -72,22 +69,10 @@ fn gravity_fd_error<const N: usize>(
     seed: u64,
 ) -> f64 {
     const EPS: f64 = 1e-6;
-    let mut rng = rng(seed);
-    let mut max_err = 0.0_f64;
-    for _ in 0..CONFIGS {
-        let q = random_q::<N>(model, &mut rng);
-        let g = nominal.gravity_torque(&q);
-        for i in 0..N {
-            let mut qp = q;
-            let mut qm = q;
-            qp[i] += EPS;
-            qm[i] -= EPS;
-            let grad =
-                (nominal.potential_energy(&qp) - nominal.potential_energy(&qm)) / (2.0 * EPS);
-            max_err = max_err.max((grad - g[i]).abs());
-        }
-    }
-    max_err
+    max_over_configs(model, seed, CONFIGS, |q, _| {
+        let grad = central_gradient(q, EPS, |q| nominal.potential_energy(q));
+        (grad - nominal.gravity_torque(q)).amax()
+    })
 }
 
 #[test]
@@ -110,32 +95,21 @@ fn coriolis_fd_error<const N: usize>(
     seed: u64,
 ) -> f64 {
     const EPS: f64 = 1e-6;
-    let mut rng = rng(seed);
-    let mut max_err = 0.0_f64;
-    for _ in 0..CONFIGS {
-        let q = random_q::<N>(model, &mut rng);
-        let qd = random_vec::<N>(&mut rng, 1.5);
+    max_over_configs(model, seed, CONFIGS, |q, rng| {
+        let q = *q;
+        let qd = random_vec::<N>(rng, 1.5);
         let c = nominal.coriolis(&q, &qd);
         let m_dot: SMatrix<f64, N, N> = (nominal.mass_matrix(&(q + qd * EPS))
             - nominal.mass_matrix(&(q - qd * EPS)))
             / (2.0 * EPS);
-        let mut grad = SVector::<f64, N>::zeros();
-        for k in 0..N {
-            let mut qp = q;
-            let mut qm = q;
-            qp[k] += EPS;
-            qm[k] -= EPS;
-            let kp = (qd.transpose() * nominal.mass_matrix(&qp) * qd)[0];
-            let km = (qd.transpose() * nominal.mass_matrix(&qm) * qd)[0];
-            grad[k] = (kp - km) / (2.0 * EPS);
-        }
+        let grad = central_gradient(&q, EPS, |q| {
+            (qd.transpose() * nominal.mass_matrix(q) * qd)[0]
+        });
         let lagrange = m_dot * qd - 0.5 * grad;
-        max_err = max_err.max((c - lagrange).amax());
         // Skew symmetry of Ṁ − 2C along q̇.
         let skew = (qd.transpose() * (m_dot * qd - 2.0 * c))[0];
-        max_err = max_err.max(skew.abs());
-    }
-    max_err
+        (c - lagrange).amax().max(skew.abs())
+    })
 }
 
 #[test]

@@ -6,13 +6,13 @@ use nalgebra::{SVector, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use space_core::calib::CalibParams;
-use space_core::dataset::EpisodeMeta;
+use space_core::dataset::{Episode, EpisodeMeta};
 use space_core::{AdapterParams, Arm, Vec6};
 use space_sim::arm::{FR3_HOME, UR5_HOME};
 use space_sim::controller::ControllerKind;
 use space_sim::plant::Payload;
-use space_sim::replay::{self, TeleopParams};
-use space_sim::robots::{self, ArmSpec};
+use space_sim::replay::{self, ReplayError, TeleopParams};
+use space_sim::robots::{self, ArmSpec, Fr3Arm};
 use space_sim::HardwareUnit;
 
 /// Run a scenario body once for the FR3 and once for the UR5. The body sees
@@ -157,6 +157,27 @@ on_both_arms!(
     }
 );
 
+/// A teleoperated episode on `arm` through five random waypoints within
+/// 10 cm of its start.
+fn teleop_episode<A: Arm>(arm: &mut A, rng: &mut ChaCha8Rng) -> Episode {
+    let wps = replay::random_waypoints(5, 0.1, rng);
+    replay::record_teleop(arm, &wps, &TeleopParams::default(), EpisodeMeta::default()).unwrap()
+}
+
+/// `ep` replayed on the FR3 `arm` from its home pose by its commands, then
+/// by its deltas through an adapter calibrated there: (commands, deltas).
+fn replay_both(arm: &mut Fr3Arm, ep: &Episode, rng: &mut ChaCha8Rng) -> (ReplayError, ReplayError) {
+    let home = arm.home();
+    let cmd = replay::replay_commands(arm, ep).unwrap();
+    arm.reset(&home).unwrap();
+    let (mut adapter, _) =
+        replay::calibrate_at_home(arm, &CalibParams::default(), &AdapterParams::default(), rng)
+            .unwrap();
+    arm.reset(&home).unwrap();
+    let dp = replay::replay_deltas(arm, ep, &mut adapter).unwrap();
+    (cmd, dp)
+}
+
 fn unit_spec(unit: HardwareUnit, seed: u64) -> ArmSpec {
     ArmSpec {
         unit: Some(unit),
@@ -182,39 +203,15 @@ fn unit_replay(plant: space_sim::robots::PlantKind) {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut rec = robots::fr3(&unit_spec(HardwareUnit::fr3_unit_1(), 1)).unwrap();
-    let wps = replay::random_waypoints(5, 0.1, &mut rng);
-    let ep = replay::record_teleop(
-        &mut rec,
-        &wps,
-        &TeleopParams::default(),
-        EpisodeMeta::default(),
-    )
-    .unwrap();
+    let ep = teleop_episode(&mut rec, &mut rng);
     assert!(ep.steps.len() > 30);
-    let home = SVector::<f64, 7>::from(FR3_HOME);
-    let calib = CalibParams::default();
     let mut results = Vec::new();
     for (unit, seed) in [
         (HardwareUnit::fr3_unit_1(), 2),
         (HardwareUnit::fr3_unit_2(), 3),
     ] {
         let mut arm = robots::fr3(&unit_spec(unit.clone(), seed)).unwrap();
-        let cmd = replay::replay_commands(&mut arm, &ep).unwrap();
-        arm.reset(&home).unwrap();
-        let (mut adapter, _) = replay::calibrate(
-            &mut arm,
-            &calib,
-            &AdapterParams::default(),
-            &mut rng,
-            |a, _| {
-                a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                    reason: e.to_string(),
-                })
-            },
-        )
-        .unwrap();
-        arm.reset(&home).unwrap();
-        let dp = replay::replay_deltas(&mut arm, &ep, &mut adapter).unwrap();
+        let (cmd, dp) = replay_both(&mut arm, &ep, &mut rng);
         eprintln!(
             "{plant:?} {}: commands {:.2} mm, deltas+adapter {:.2} mm",
             unit.name, cmd.mean_pos_mm, dp.mean_pos_mm
@@ -242,32 +239,9 @@ fn unit_replay(plant: space_sim::robots::PlantKind) {
 fn replay_ur5_on_fr3_commands_under_reach_deltas_with_adapter_track() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let mut ur5 = robots::ur5(&unit_spec(HardwareUnit::ur5_unit_1(), 1)).unwrap();
-    let wps = replay::random_waypoints(5, 0.1, &mut rng);
-    let ep = replay::record_teleop(
-        &mut ur5,
-        &wps,
-        &TeleopParams::default(),
-        EpisodeMeta::default(),
-    )
-    .unwrap();
-    let home = SVector::<f64, 7>::from(FR3_HOME);
+    let ep = teleop_episode(&mut ur5, &mut rng);
     let mut fr3 = robots::fr3(&unit_spec(HardwareUnit::fr3_unit_1(), 2)).unwrap();
-    let cmd = replay::replay_commands(&mut fr3, &ep).unwrap();
-    fr3.reset(&home).unwrap();
-    let (mut adapter, _) = replay::calibrate(
-        &mut fr3,
-        &CalibParams::default(),
-        &AdapterParams::default(),
-        &mut rng,
-        |a, _| {
-            a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
-        },
-    )
-    .unwrap();
-    fr3.reset(&home).unwrap();
-    let dp = replay::replay_deltas(&mut fr3, &ep, &mut adapter).unwrap();
+    let (cmd, dp) = replay_both(&mut fr3, &ep, &mut rng);
     eprintln!(
         "UR5 -> FR3: commands {:.2} mm, deltas+adapter {:.2} mm",
         cmd.mean_pos_mm, dp.mean_pos_mm

@@ -10,6 +10,7 @@ use rand::SeedableRng;
 use space_core::calib::CalibParams;
 use space_core::dataset::Episode;
 use space_core::{ActionAdapter, AdapterParams};
+use space_sim::replay::calibrate_at_home;
 use space_sim::robots::{ArmSpec, Fr3Arm};
 use space_sim::tasks::expert::{Expert, ExpertParams};
 use space_sim::tasks::record::{replay_commands, replay_deltas, rollout_expert};
@@ -19,20 +20,10 @@ use space_sim::HardwareUnit;
 const N: u64 = 3;
 
 fn calibrate(env: &mut TaskEnv<Fr3Arm>) -> ActionAdapter {
-    let home = env.embodiment().home();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let (adapter, _) = space_sim::replay::calibrate(
-        env.embodiment_mut(),
-        &CalibParams::default(),
-        &AdapterParams::default(),
-        &mut rng,
-        |a, _| {
-            a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
-        },
-    )
-    .unwrap();
+    let calib = CalibParams::default();
+    let params = AdapterParams::default();
+    let (adapter, _) = calibrate_at_home(env.embodiment_mut(), &calib, &params, &mut rng).unwrap();
     adapter
 }
 

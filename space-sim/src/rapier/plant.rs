@@ -701,13 +701,7 @@ impl<const N: usize> JointPlant<N> for RapierPlant<N> {
     /// the next step, kept across resets); `None` removes it.
     fn set_payload(&mut self, payload: Option<Payload>) -> Result<()> {
         if let Some(p) = payload {
-            if !(p.mass.is_finite() && p.mass >= 0.0 && p.mass < 50.0) {
-                return Err(Error::InvalidParameter {
-                    name: "payload.mass",
-                    value: p.mass.to_string(),
-                    reason: "must be in [0, 50) kg".into(),
-                });
-            }
+            p.check_mass()?;
             let ok = p.com_in_tcp.iter().all(|c| c.is_finite() && c.abs() < 1.0)
                 && p.inertia_diag.iter().all(|i| i.is_finite() && *i >= 0.0);
             if !ok {

@@ -1,5 +1,5 @@
-//! Helpers shared by the model tests: seeded random configurations and
-//! frame-error metrics.
+//! Helpers shared by the model tests: seeded random configurations,
+//! central differences and frame-error metrics.
 #![allow(dead_code, unreachable_pub)]
 
 use nalgebra::{Isometry3, Matrix3, Matrix4, SVector, Vector3};
@@ -26,6 +26,40 @@ pub fn random_q<const N: usize>(model: &RobotModel, rng: &mut ChaCha8Rng) -> SVe
 /// A vector with entries uniform in [−scale, scale].
 pub fn random_vec<const N: usize>(rng: &mut ChaCha8Rng, scale: f64) -> SVector<f64, N> {
     SVector::<f64, N>::from_fn(|_, _| rng.random_range(-scale..scale))
+}
+
+/// The largest `err(q, rng)` over `configs` configurations `q` drawn by
+/// [`random_q`] from a generator seeded with `seed` (`err` may draw more
+/// from it).
+pub fn max_over_configs<const N: usize>(
+    model: &RobotModel,
+    seed: u64,
+    configs: usize,
+    mut err: impl FnMut(&SVector<f64, N>, &mut ChaCha8Rng) -> f64,
+) -> f64 {
+    let mut rng = rng(seed);
+    let mut max_err = 0.0_f64;
+    for _ in 0..configs {
+        let q = random_q::<N>(model, &mut rng);
+        max_err = max_err.max(err(&q, &mut rng));
+    }
+    max_err
+}
+
+/// The central-difference gradient of `f` at `q`: entry `i` is
+/// `(f(q + eps eᵢ) − f(q − eps eᵢ)) / (2 eps)`.
+pub fn central_gradient<const N: usize>(
+    q: &SVector<f64, N>,
+    eps: f64,
+    f: impl Fn(&SVector<f64, N>) -> f64,
+) -> SVector<f64, N> {
+    SVector::<f64, N>::from_fn(|i, _| {
+        let mut qp = *q;
+        let mut qm = *q;
+        qp[i] += eps;
+        qm[i] -= eps;
+        (f(&qp) - f(&qm)) / (2.0 * eps)
+    })
 }
 
 /// The vee of the skew part of `m`: for a rotation R = exp([θ k]×),
