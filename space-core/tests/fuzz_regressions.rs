@@ -7,7 +7,8 @@
 //! exactly the same things.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::path::PathBuf;
+
+use space_testkit::fuzz::{regressions, seeds};
 
 /// The largest single allocation allowed here, as `-malloc_limit_mb` in the
 /// fuzz runs: the MCAP reader's record length limit is 256 MiB.
@@ -51,32 +52,9 @@ mod mcap_reader;
 #[path = "../../fuzz/src/adapter_update.rs"]
 mod adapter_update;
 
-/// Every file under `fuzz/<kind>/<target>/`, sorted, with its bytes.
-fn inputs(kind: &str, target: &str) -> Vec<(PathBuf, Vec<u8>)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../fuzz")
-        .join(kind)
-        .join(target);
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        return Vec::new();
-    };
-    let mut files: Vec<PathBuf> = entries
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file())
-        .collect();
-    files.sort();
-    files
-        .into_iter()
-        .map(|p| {
-            let bytes = std::fs::read(&p).unwrap();
-            (p, bytes)
-        })
-        .collect()
-}
-
 #[test]
 fn mcap_reader_seeds_read_cleanly() {
-    let seeds = inputs("seeds", "mcap_reader");
+    let seeds = seeds("mcap_reader");
     assert!(seeds.len() >= 3, "seed corpus missing");
     for (path, bytes) in &seeds {
         let (episodes, failed) = mcap_reader::run(bytes);
@@ -90,7 +68,7 @@ fn mcap_reader_seeds_read_cleanly() {
 
 #[test]
 fn mcap_reader_regressions() {
-    for (path, bytes) in inputs("regressions", "mcap_reader") {
+    for (path, bytes) in regressions("mcap_reader") {
         println!("{}", path.display());
         mcap_reader::run(&bytes);
     }
@@ -98,7 +76,7 @@ fn mcap_reader_regressions() {
 
 #[test]
 fn adapter_seeds_are_accepted() {
-    let seeds = inputs("seeds", "adapter_update");
+    let seeds = seeds("adapter_update");
     assert!(seeds.len() >= 4, "seed corpus missing");
     for (path, bytes) in &seeds {
         assert!(
@@ -111,7 +89,7 @@ fn adapter_seeds_are_accepted() {
 
 #[test]
 fn adapter_update_regressions() {
-    for (path, bytes) in inputs("regressions", "adapter_update") {
+    for (path, bytes) in regressions("adapter_update") {
         println!("{}", path.display());
         adapter_update::run(&bytes);
     }

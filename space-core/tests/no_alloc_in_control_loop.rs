@@ -1,40 +1,16 @@
 //! `ActionAdapter::command` / `observe` and an executor tick allocate nothing:
-//! checked with a counting global allocator in this test binary.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+//! checked with the counting global allocator of `space-testkit` in this test
+//! binary.
 
 use space_core::exec::{ExecMode, ExecParams, Executor};
 use space_core::linear_arm::{ConstantPolicy, LinearArm};
 use space_core::{ActionAdapter, ActionTarget, AdapterParams, Mat6, UpdateRule, Vec6};
+use space_testkit::alloc::{allocations_during, CountingAllocator};
 
-fn allocations_during(f: impl FnOnce()) -> usize {
-    let before = ALLOCS.load(Ordering::SeqCst);
-    f();
-    ALLOCS.load(Ordering::SeqCst) - before
-}
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
 
-// One test function only: the test harness's other threads would count too.
+// Allocations are counted on the calling thread (the loop runs on it).
 #[test]
 fn control_loop_does_not_allocate() {
     for update in [

@@ -4,37 +4,23 @@
 //! measured and bounded (they come from rapier's multibody solver and
 //! clarabel's timers, not from this crate).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
 use space_core::{Arm, Vec6};
 use space_sim::controller::ControllerKind;
 use space_sim::robots::{self, ArmSpec, PlantKind};
+use space_testkit::alloc::{allocations_during, CountingAllocator};
 
-fn count(f: impl FnOnce()) -> usize {
-    let before = ALLOCS.load(Ordering::SeqCst);
-    f();
-    ALLOCS.load(Ordering::SeqCst) - before
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+/// Allocations in 15 ticks of `arm` (1000 physics steps on the FR3) on this
+/// thread, after one warm-up tick.
+fn fifteen_ticks(arm: &mut impl Arm, u: &Vec6) -> usize {
+    arm.step(u, 0.0).unwrap();
+    allocations_during(|| {
+        for _ in 0..15 {
+            arm.step(u, 0.0).unwrap();
+        }
+    })
 }
 
 #[test]
@@ -46,12 +32,7 @@ fn control_ticks_do_not_allocate() {
             ..Default::default()
         })
         .unwrap();
-        arm.step(&u, 0.0).unwrap();
-        let n = count(|| {
-            for _ in 0..15 {
-                arm.step(&u, 0.0).unwrap();
-            }
-        });
+        let n = fifteen_ticks(&mut arm, &u);
         assert_eq!(
             n, 0,
             "{c:?}: {n} allocations in 15 ticks (1000 physics steps)"
@@ -60,12 +41,7 @@ fn control_ticks_do_not_allocate() {
     // UR5: clarabel allocates once per QP solve that reaches the solver
     // (its timers); most IK ticks take the closed-form shortcut.
     let mut arm = robots::ur5(&ArmSpec::default()).unwrap();
-    arm.step(&u, 0.0).unwrap();
-    let n = count(|| {
-        for _ in 0..15 {
-            arm.step(&u, 0.0).unwrap();
-        }
-    });
+    let n = fifteen_ticks(&mut arm, &u);
     eprintln!("ur5: {n} allocations in 15 ticks (125 IK solves)");
     assert!(n <= 125, "{n}");
     // Rapier plant: measured and reported.
@@ -74,11 +50,6 @@ fn control_ticks_do_not_allocate() {
         ..Default::default()
     })
     .unwrap();
-    arm.step(&u, 0.0).unwrap();
-    let n = count(|| {
-        for _ in 0..15 {
-            arm.step(&u, 0.0).unwrap();
-        }
-    });
+    let n = fifteen_ticks(&mut arm, &u);
     eprintln!("fr3 on rapier: {n} allocations in 15 ticks (1000 physics steps)");
 }

@@ -6,37 +6,14 @@
 //! `fuzz/README.md`) and is included here by path, so the fuzz target and
 //! this test check exactly the same things.
 
-use std::path::PathBuf;
+use space_testkit::fuzz::{regressions, seeds};
 
 #[path = "../../fuzz/src/urdf_loader.rs"]
 mod urdf_loader;
 
-/// Every file under `fuzz/<kind>/urdf_loader/`, sorted, with its bytes.
-fn inputs(kind: &str) -> Vec<(PathBuf, Vec<u8>)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../fuzz")
-        .join(kind)
-        .join("urdf_loader");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        return Vec::new();
-    };
-    let mut files: Vec<PathBuf> = entries
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file())
-        .collect();
-    files.sort();
-    files
-        .into_iter()
-        .map(|p| {
-            let bytes = std::fs::read(&p).unwrap();
-            (p, bytes)
-        })
-        .collect()
-}
-
 #[test]
 fn urdf_seeds_load() {
-    let seeds = inputs("seeds");
+    let seeds = seeds("urdf_loader");
     assert!(seeds.len() >= 3, "seed corpus missing");
     for (path, bytes) in &seeds {
         assert!(urdf_loader::run(bytes), "{}: does not load", path.display());
@@ -45,7 +22,7 @@ fn urdf_seeds_load() {
 
 #[test]
 fn urdf_loader_regressions() {
-    for (path, bytes) in inputs("regressions") {
+    for (path, bytes) in regressions("urdf_loader") {
         println!("{}", path.display());
         urdf_loader::run(&bytes);
     }

@@ -9,55 +9,7 @@ use space_sim::model::{
 };
 use space_sim::Error;
 
-/// A two-joint arm: `base` → j1 → `l1` → j2 → `l2` → fixed → `tcp`, with
-/// `EXTRA` spliced in at the end of `<robot>` and overrides by `replace`.
-const ARM: &str = r#"<?xml version="1.0"?>
-<robot name="arm">
-  <link name="base"/>
-  <link name="l1">
-    <inertial><origin xyz="0 0 0.1"/><mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/></inertial>
-  </link>
-  <link name="l2">
-    <inertial><origin xyz="0 0 0.1"/><mass value="L2MASS"/>
-      <inertia ixx="L2IXX" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/></inertial>
-  </link>
-  <link name="tcp"/>
-  <joint name="j1" type="revolute">
-    <parent link="base"/><child link="l1"/>
-    <origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="-2" upper="2" effort="50" velocity="2"/>
-  </joint>
-  <joint name="j2" type="J2TYPE">
-    <parent link="l1"/><child link="l2"/>
-    <origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
-    J2LIMIT
-  </joint>
-  <joint name="tcp_joint" type="fixed">
-    <parent link="l2"/><child link="tcp"/><origin xyz="0 0 0.2"/>
-  </joint>
-  EXTRA
-</robot>
-"#;
-
-const GOOD_LIMIT: &str = r#"<limit lower="-2" upper="2" effort="50" velocity="2"/>"#;
-
-fn arm(replacements: &[(&str, &str)]) -> String {
-    let mut s = ARM.to_string();
-    for (k, v) in replacements {
-        s = s.replace(k, v);
-    }
-    for (k, v) in [
-        ("L2MASS", "0.5"),
-        ("L2IXX", "0.01"),
-        ("J2TYPE", "revolute"),
-        ("J2LIMIT", GOOD_LIMIT),
-        ("EXTRA", ""),
-    ] {
-        s = s.replace(k, v);
-    }
-    s
-}
+use space_testkit::urdf::{two_joint_arm as arm, GOOD_LIMIT};
 
 fn spec() -> ChainSpec {
     ChainSpec::new("base", "l2", "tcp")
