@@ -86,9 +86,8 @@ pub(crate) fn run(args: &CalibrateArgs) -> Result<()> {
     let data = with_arm!(robot, &spec, |arm, home| {
         run_calibration(&mut arm, &params, 0.0, &mut rng, |arm, m| {
             pb.set_position(m as u64);
-            arm.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
+            arm.reset(&home)
+                .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
         })?
     });
     pb.finish_and_clear();

@@ -61,9 +61,8 @@ impl SimEnv {
                 adapter,
                 &mut rng,
                 |a, _| {
-                    a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                        reason: e.to_string(),
-                    })
+                    a.reset(&home)
+                        .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
                 },
             )
             .context("calibration failed")?;

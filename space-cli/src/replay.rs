@@ -140,9 +140,8 @@ pub(crate) fn replay_on(
     Ok(with_arm!(robot, spec, |arm, home| {
         let (mut adapter, _) =
             replay::calibrate(&mut arm, calib, &AdapterParams::default(), rng, |a, _| {
-                a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                    reason: e.to_string(),
-                })
+                a.reset(&home)
+                    .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
             })?;
         progress();
         let mut out = Vec::new();

@@ -148,8 +148,9 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
             }
             Err(e) => {
                 eprintln!(
-                    "the checkpoint in {} cannot be resumed ({e}); training from scratch",
-                    model_dir.display()
+                    "the checkpoint in {} cannot be resumed ({}); training from scratch",
+                    model_dir.display(),
+                    space_core::ErrorChain(&e)
                 );
                 Trainer::new(config, sources)?
             }

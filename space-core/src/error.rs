@@ -61,7 +61,7 @@ pub enum Error {
         what: &'static str,
     },
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("I/O error on {path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -78,7 +78,7 @@ pub enum Error {
         reason: String,
     },
     /// Serialising or deserialising JSON failed.
-    #[error("{what}: {source}")]
+    #[error("cannot (de)serialise {what} as JSON")]
     Json {
         /// What was being (de)serialised.
         what: String,
@@ -86,11 +86,15 @@ pub enum Error {
         #[source]
         source: serde_json::Error,
     },
-    /// An arm failed during a control tick (a real robot's fault, a diverging simulation).
-    #[error("arm fault: {reason}")]
+    /// An arm failed (a real robot's fault, a diverging simulation); build
+    /// it with [`Error::arm_fault`].
+    #[error("arm fault during {context}")]
     ArmFault {
-        /// What the arm reported.
-        reason: String,
+        /// What the arm was doing, as a noun phrase (`"a control tick"`).
+        context: String,
+        /// The arm's own error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// A policy failed to produce an action chunk.
     #[error("policy fault: {reason}")]
@@ -102,3 +106,103 @@ pub enum Error {
 
 /// `Result` with the `space-core` [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// An [`Error::ArmFault`]: the arm's own error `source`, raised while
+    /// doing `context` (a noun phrase: `"a control tick"`, `"the reset to
+    /// home"`).
+    pub fn arm_fault(
+        context: impl Into<String>,
+        source: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
+        Error::ArmFault {
+            context: context.into(),
+            source: source.into(),
+        }
+    }
+}
+
+/// An error and its chain of sources on one line, `outer: inner: innermost`,
+/// as anyhow's `{:#}` prints them: for an error kept as text (a rollout's
+/// fault reason) that would otherwise lose its causes.
+///
+/// ```
+/// use space_core::{Error, ErrorChain};
+/// let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+/// let e = Error::arm_fault("the reset to home", io);
+/// assert_eq!(e.to_string(), "arm fault during the reset to home");
+/// assert_eq!(
+///     ErrorChain(&e).to_string(),
+///     "arm fault during the reset to home: no such file"
+/// );
+/// ```
+#[derive(Clone, Copy, Debug)]
+pub struct ErrorChain<'a>(pub &'a (dyn std::error::Error + 'static));
+
+impl std::fmt::Display for ErrorChain<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)?;
+        let mut cause = self.0.source();
+        while let Some(c) = cause {
+            write!(f, ": {c}")?;
+            cause = c.source();
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io;
+
+    fn not_found() -> io::Error {
+        io::Error::new(io::ErrorKind::NotFound, "no such file (os error 2)")
+    }
+
+    /// Each error names itself once and leaves its causes to `source()`:
+    /// walking the chain (anyhow's `{:#}`) prints each cause exactly once.
+    #[test]
+    fn chains_print_each_cause_once() {
+        let cases = [
+            Error::Io {
+                path: "/data/ep.mcap".into(),
+                source: not_found(),
+            },
+            Error::Json {
+                what: "action adapter".into(),
+                source: serde_json::from_str::<f64>("{").unwrap_err(),
+            },
+            Error::arm_fault("a control tick", not_found()),
+            Error::arm_fault(
+                "the reset to home",
+                Error::Io {
+                    path: "/dev/arm".into(),
+                    source: not_found(),
+                },
+            ),
+        ];
+        for e in &cases {
+            let chain = ErrorChain(e).to_string();
+            let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(e);
+            let mut levels = 0;
+            while let Some(c) = cause {
+                let own = c.to_string();
+                assert_eq!(chain.matches(&own).count(), 1, "{own:?} in {chain:?}");
+                cause = c.source();
+                levels += 1;
+            }
+            assert!(levels >= 2, "{chain}: no source");
+        }
+        let chain = ErrorChain(&cases[3]).to_string();
+        assert_eq!(
+            chain,
+            "arm fault during the reset to home: I/O error on /dev/arm: no such file (os error 2)"
+        );
+        assert_eq!(chain.matches("no such file").count(), 1);
+        assert!(matches!(
+            &cases[3],
+            Error::ArmFault { source, .. } if source.downcast_ref::<Error>().is_some()
+        ));
+    }
+}

@@ -14,7 +14,7 @@ pub mod util;
 pub use adapter::{
     ActionAdapter, AdapterParams, CalibrationFit, LeastSquares, UpdateRule, ValidAdapterParams,
 };
-pub use error::{Error, Result};
+pub use error::{Error, ErrorChain, Result};
 pub use interfaces::{Action, ActionTarget, Arm, ArmTick, CommandLimits, Policy};
 pub use pose::{CartesianDelta, EulerXyz, Pose, RotationConvention};
 

@@ -45,7 +45,7 @@ pub enum Error {
         step: u64,
     },
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("I/O error on {path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -115,6 +115,38 @@ impl Error {
         Error::Io {
             path: path.into(),
             source,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use space_core::ErrorChain;
+
+    fn not_found() -> std::io::Error {
+        std::io::Error::new(std::io::ErrorKind::NotFound, "no such file (os error 2)")
+    }
+
+    /// Walking the chain (anyhow's `{:#}` in the CLI) prints the I/O cause
+    /// exactly once, directly or through a `space-core` error.
+    #[test]
+    fn chains_print_the_io_cause_once() {
+        let direct = Error::io("/m/model.json", not_found());
+        let core = Error::from(space_core::Error::Io {
+            path: "/d/ep.mcap".into(),
+            source: not_found(),
+        });
+        for (e, want) in [
+            (
+                &direct,
+                "I/O error on /m/model.json: no such file (os error 2)",
+            ),
+            (&core, "I/O error on /d/ep.mcap: no such file (os error 2)"),
+        ] {
+            let chain = ErrorChain(e).to_string();
+            assert_eq!(chain, want);
+            assert_eq!(chain.matches("no such file").count(), 1, "{chain}");
         }
     }
 }

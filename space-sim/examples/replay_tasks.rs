@@ -76,9 +76,8 @@ fn main() {
                     &AdapterParams::default(),
                     &mut rng,
                     |a, _| {
-                        a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                            reason: e.to_string(),
-                        })
+                        a.reset(&home)
+                            .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
                     },
                 )
                 .unwrap();

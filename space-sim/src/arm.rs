@@ -502,9 +502,7 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> Arm for SimArm<N, P, C>
 
     fn step(&mut self, command: &Vec6, gripper_target: f64) -> space_core::Result<ArmTick> {
         self.tick(command, gripper_target)
-            .map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
+            .map_err(|e| space_core::Error::arm_fault("a control tick", e))
     }
 
     fn observe(&mut self) -> space_core::Result<ArmObs<N>> {

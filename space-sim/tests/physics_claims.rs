@@ -207,9 +207,8 @@ fn unit_replay(plant: space_sim::robots::PlantKind) {
             &AdapterParams::default(),
             &mut rng,
             |a, _| {
-                a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                    reason: e.to_string(),
-                })
+                a.reset(&home)
+                    .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
             },
         )
         .unwrap();
@@ -260,9 +259,8 @@ fn replay_ur5_on_fr3_commands_under_reach_deltas_with_adapter_track() {
         &AdapterParams::default(),
         &mut rng,
         |a, _| {
-            a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
+            a.reset(&home)
+                .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
         },
     )
     .unwrap();

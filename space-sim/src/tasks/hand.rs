@@ -418,9 +418,7 @@ impl Arm for HandHeld {
 
     fn step(&mut self, command: &Vec6, gripper_target: f64) -> space_core::Result<ArmTick> {
         self.tick(command, gripper_target)
-            .map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
+            .map_err(|e| space_core::Error::arm_fault("a control tick", e))
     }
 
     fn observe(&mut self) -> space_core::Result<HandObs> {

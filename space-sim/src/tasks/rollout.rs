@@ -139,7 +139,7 @@ where
             }
             Err(e) => {
                 end = RolloutEnd::Fault {
-                    reason: e.to_string(),
+                    reason: space_core::ErrorChain(&e).to_string(),
                 };
                 break;
             }
