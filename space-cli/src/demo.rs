@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use space_core::calib::{run_calibration, CalibParams};
 use space_core::dataset::{ControllerInfo, DatasetWriter, Episode, EpisodeMeta, Step};
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
 use space_core::linear_arm::{GoalPolicy, LinearArm};
 use space_core::{ActionAdapter, AdapterParams, Arm, CartesianDelta, Mat6, Pose, Vec6};
 use std::path::PathBuf;
@@ -126,12 +126,8 @@ pub(crate) fn run(args: &DemoArgs) -> Result<()> {
     ] {
         let mut errs = Vec::new();
         let mut rot_errs = Vec::new();
-        let mut exec = Executor::new(
-            mode,
-            ExecParams::default(),
-            16,
-            (mode == ExecMode::Adapter).then(|| adapter.clone()),
-        )?;
+        let execution = Execution::new(mode, (mode == ExecMode::Adapter).then(|| adapter.clone()))?;
+        let mut exec = Executor::new(execution, ExecParams::default(), 16)?;
         for g in &goals {
             arm.set_pose(LinearArm::home());
             exec.reset();

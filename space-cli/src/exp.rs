@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use space_core::calib::{CalibParams, CalibrationData};
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
 use space_core::{
     Action, ActionAdapter, ActionTarget, AdapterParams, Arm, Policy, RotationConvention, UpdateRule,
 };
@@ -458,12 +458,8 @@ pub(crate) fn evaluate(
     let task = Task::new(setting.task.clone())?;
     let horizon = Policy::<TaskObs>::horizon(policy);
     let make_exec = || {
-        Executor::new(
-            setting.executor.mode(),
-            setting.exec,
-            horizon,
-            adapter.clone(),
-        )
+        let execution = Execution::new(setting.executor.mode(), adapter.clone())?;
+        Executor::new(execution, setting.exec, horizon)
     };
     let indices = shard.indices(setting.rollouts);
     let layout = |i: usize| task.eval_layout(i, setting.seed.wrapping_add(i as u64));

@@ -11,7 +11,7 @@
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use space_core::calib::{run_calibration, CalibParams};
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecParams, Execution, Executor};
 use space_core::linear_arm::{GoalPolicy, LinearArm};
 use space_core::{
     ActionAdapter, ActionTarget, AdapterParams, Arm, ArmTick, CartesianDelta, CommandLimits, Mat6,
@@ -138,7 +138,7 @@ fn main() -> space_core::Result<()> {
         horizon: 16,
         target: ActionTarget::StateDelta,
     };
-    let mut exec = Executor::new(ExecMode::Adapter, ExecParams::default(), 16, Some(adapter))?;
+    let mut exec = Executor::new(Execution::Adapter(adapter), ExecParams::default(), 16)?;
     for _ in 0..30 {
         exec.tick(&mut robot, &mut policy)?; // re-plans every 4 ticks, LMS after every tick
     }

@@ -4,14 +4,15 @@
 //! [`Executor`] owns re-planning (query the policy for a chunk of `H`
 //! actions, execute the first `n`, query again) and optional temporal
 //! ensembling of overlapping chunks, and turns each action into a command by
-//! its [`ExecMode`]:
+//! its [`Execution`] (which carries the adapter in adapter mode; its
+//! [`ExecMode`] is the plain, copyable name of the mode):
 //!
-//! | mode | command sent at tick `t + k` of a chunk planned at `t` |
+//! | execution | command sent at tick `t + k` of a chunk planned at `t` |
 //! |---|---|
-//! | [`ExecMode::Command`] | the policy's command as predicted (baseline) |
-//! | [`ExecMode::Adapter`] | `W Δp_target + b`, then the LMS/RLS update from the observed delta and the executed command (SPACE) |
-//! | [`ExecMode::Raw`] | the predicted delta itself (the "no adapter" ablation) |
-//! | [`ExecMode::Accumulate`] | `(p_t ⊕ (Δ_0 + … + Δ_k)) ⊖ p_{t+k}` (the delta-accumulation baseline) |
+//! | [`Execution::Command`] | the policy's command as predicted (baseline) |
+//! | [`Execution::Adapter`] | `W Δp_target + b`, then the LMS/RLS update from the observed delta and the executed command (SPACE) |
+//! | [`Execution::Raw`] | the predicted delta itself (the "no adapter" ablation) |
+//! | [`Execution::Accumulate`] | `(p_t ⊕ (Δ_0 + … + Δ_k)) ⊖ p_{t+k}` (the delta-accumulation baseline) |
 //!
 //! A tick does not allocate: buffers are sized when the executor is built.
 //!
@@ -31,7 +32,9 @@ use crate::interfaces::{Action, ActionTarget, Arm, ArmTick, Policy};
 use crate::{CartesianDelta, Error, Pose, Result, RotationConvention, Vec6};
 use serde::{Deserialize, Serialize};
 
-/// How an executor turns a policy's action into a command.
+/// The name of an [`Execution`]: how an executor turns a policy's action
+/// into a command (for configuration, reports and checks; it carries no
+/// state).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ExecMode {
@@ -47,10 +50,83 @@ pub enum ExecMode {
 
 impl ExecMode {
     /// The policy target this mode needs.
+    #[must_use]
     pub fn required_target(self) -> ActionTarget {
         match self {
             ExecMode::Command => ActionTarget::Command,
             _ => ActionTarget::StateDelta,
+        }
+    }
+}
+
+/// How an executor turns a policy's action into a command, with the state
+/// that needs: the Action Adapter in adapter mode, nothing otherwise.
+#[derive(Clone, Debug, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "built once per executor and kept inline, as the adapter always was: \
+              boxing it would add an indirection to every tick"
+)]
+pub enum Execution {
+    /// Send the predicted command (control-command policy).
+    Command,
+    /// Δp policy through this Action Adapter with online update (SPACE).
+    Adapter(ActionAdapter),
+    /// Δp policy sent as the command, no adapter.
+    Raw,
+    /// Δp policy, tracking the absolute target accumulated over the chunk.
+    Accumulate,
+}
+
+impl Execution {
+    /// The execution named `mode`, given the adapter it carries: `adapter`
+    /// must be `Some` for [`ExecMode::Adapter`] and `None` otherwise (for
+    /// callers that choose the mode and the adapter separately, from a
+    /// configuration).
+    pub fn new(mode: ExecMode, adapter: Option<ActionAdapter>) -> Result<Self> {
+        match (mode, adapter) {
+            (ExecMode::Adapter, Some(a)) => Ok(Execution::Adapter(a)),
+            (ExecMode::Adapter, None) => Err(Error::InvalidParameter {
+                name: "adapter",
+                value: "None".into(),
+                reason: "the adapter mode needs a calibrated ActionAdapter".into(),
+            }),
+            (_, Some(_)) => Err(Error::InvalidParameter {
+                name: "adapter",
+                value: "Some".into(),
+                reason: format!("the {mode:?} mode uses no ActionAdapter"),
+            }),
+            (ExecMode::Command, None) => Ok(Execution::Command),
+            (ExecMode::Raw, None) => Ok(Execution::Raw),
+            (ExecMode::Accumulate, None) => Ok(Execution::Accumulate),
+        }
+    }
+
+    /// The mode's name.
+    #[must_use]
+    pub fn mode(&self) -> ExecMode {
+        match self {
+            Execution::Command => ExecMode::Command,
+            Execution::Adapter(_) => ExecMode::Adapter,
+            Execution::Raw => ExecMode::Raw,
+            Execution::Accumulate => ExecMode::Accumulate,
+        }
+    }
+
+    /// The adapter, in adapter mode.
+    #[must_use]
+    pub fn adapter(&self) -> Option<&ActionAdapter> {
+        match self {
+            Execution::Adapter(a) => Some(a),
+            _ => None,
+        }
+    }
+
+    /// Mutable access to the adapter, in adapter mode.
+    pub fn adapter_mut(&mut self) -> Option<&mut ActionAdapter> {
+        match self {
+            Execution::Adapter(a) => Some(a),
+            _ => None,
         }
     }
 }
@@ -119,7 +195,7 @@ impl ExecParams {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickReport {
     /// The action taken (after ensembling), 6-D part as a rotation vector,
-    /// base frame: a target delta, or a command in [`ExecMode::Command`].
+    /// base frame: a target delta, or a command in [`Execution::Command`].
     pub action: Vec6,
     /// Gripper target sent, [0, 1].
     pub gripper: f64,
@@ -131,7 +207,7 @@ pub struct TickReport {
     pub delta_obs: Vec6,
     /// Whether the policy was queried this tick.
     pub replanned: bool,
-    /// The adapter update's outcome ([`ExecMode::Adapter`] only; `None`
+    /// The adapter update's outcome ([`Execution::Adapter`] only; `None`
     /// when the tick was not [`TickReport::fresh`]).
     pub adapter: Option<ObserveOutcome>,
     /// Whether `delta_obs` spans exactly one control period between two pose
@@ -142,7 +218,7 @@ pub struct TickReport {
 /// Algorithm 1's executor (see the module docs).
 ///
 /// ```
-/// use space_core::exec::{ExecMode, ExecParams, Executor};
+/// use space_core::exec::{ExecParams, Execution, Executor};
 /// use space_core::linear_arm::{LinearArm, ConstantPolicy};
 /// use space_core::{ActionAdapter, ActionTarget, AdapterParams, Mat6, Vec6};
 /// // An arm that achieves half of every command.
@@ -150,7 +226,7 @@ pub struct TickReport {
 /// let step = Vec6::new(0.005, 0.0, 0.0, 0.0, 0.0, 0.0);
 /// let mut policy = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
 /// let adapter = ActionAdapter::new(Mat6::identity() * 2.0, Vec6::zeros(), AdapterParams::default().check()?);
-/// let mut exec = Executor::new(ExecMode::Adapter, ExecParams::default(), 16, Some(adapter))?;
+/// let mut exec = Executor::new(Execution::Adapter(adapter), ExecParams::default(), 16)?;
 /// for _ in 0..10 {
 ///     exec.tick(&mut arm, &mut policy)?;
 /// }
@@ -159,10 +235,9 @@ pub struct TickReport {
 /// ```
 #[derive(Clone, Debug)]
 pub struct Executor {
-    mode: ExecMode,
+    execution: Execution,
     params: ExecParams,
     horizon: usize,
-    adapter: Option<ActionAdapter>,
     /// Ring of the last `horizon` chunks (one slot without ensembling).
     chunks: Vec<Action>,
     /// Tick at which each ring slot was planned.
@@ -183,32 +258,18 @@ pub struct Executor {
 }
 
 impl Executor {
-    /// An executor for a policy with chunk length `horizon`. `adapter` is
-    /// required for [`ExecMode::Adapter`] and ignored otherwise.
-    pub fn new(
-        mode: ExecMode,
-        params: ExecParams,
-        horizon: usize,
-        adapter: Option<ActionAdapter>,
-    ) -> Result<Self> {
-        params.check(horizon, mode)?;
-        if mode == ExecMode::Adapter && adapter.is_none() {
-            return Err(Error::InvalidParameter {
-                name: "adapter",
-                value: "None".into(),
-                reason: "the adapter mode needs a calibrated ActionAdapter".into(),
-            });
-        }
+    /// An executor for a policy with chunk length `horizon`.
+    pub fn new(execution: Execution, params: ExecParams, horizon: usize) -> Result<Self> {
+        params.check(horizon, execution.mode())?;
         let slots = if params.ensemble_decay.is_some() {
             horizon
         } else {
             1
         };
         Ok(Self {
-            mode,
+            execution,
             params,
             horizon,
-            adapter,
             chunks: vec![Action::default(); slots * horizon],
             starts: vec![0; slots],
             filled: 0,
@@ -222,25 +283,33 @@ impl Executor {
     }
 
     /// The mode.
+    #[must_use]
     pub fn mode(&self) -> ExecMode {
-        self.mode
+        self.execution.mode()
     }
 
-    /// The adapter, if any.
+    /// How actions become commands, with the adapter in adapter mode.
+    #[must_use]
+    pub fn execution(&self) -> &Execution {
+        &self.execution
+    }
+
+    /// The adapter, in adapter mode.
+    #[must_use]
     pub fn adapter(&self) -> Option<&ActionAdapter> {
-        self.adapter.as_ref()
+        self.execution.adapter()
     }
 
-    /// Mutable access to the adapter (recalibration, limits).
+    /// Mutable access to the adapter (recalibration, limits), in adapter mode.
     pub fn adapter_mut(&mut self) -> Option<&mut ActionAdapter> {
-        self.adapter.as_mut()
+        self.execution.adapter_mut()
     }
 
     /// Start a new, independent rollout: forget queued chunks and reset the
     /// adapter to `W0, b0`.
     pub fn reset(&mut self) {
         self.reset_keep_adapter();
-        if let Some(a) = self.adapter.as_mut() {
+        if let Some(a) = self.adapter_mut() {
             a.reset();
         }
     }
@@ -325,11 +394,11 @@ impl Executor {
         arm: &mut A,
         policy: &mut P,
     ) -> Result<TickReport> {
-        let needed = self.mode.required_target();
+        let needed = self.mode().required_target();
         if policy.target() != needed {
             return Err(Error::InvalidParameter {
                 name: "mode",
-                value: format!("{:?}", self.mode),
+                value: format!("{:?}", self.mode()),
                 reason: format!(
                     "this mode needs a policy that predicts {needed:?}, the policy predicts {:?}",
                     policy.target()
@@ -348,13 +417,10 @@ impl Executor {
         }
         let action = self.current_action();
         let p_t = arm.tcp_to_base();
-        let commanded = match self.mode {
-            ExecMode::Command | ExecMode::Raw => action.motion,
-            ExecMode::Adapter => match self.adapter.as_mut() {
-                Some(a) => a.command(&action.motion),
-                None => unreachable!("checked in new"),
-            },
-            ExecMode::Accumulate => {
+        let commanded = match &mut self.execution {
+            Execution::Command | Execution::Raw => action.motion,
+            Execution::Adapter(a) => a.command(&action.motion),
+            Execution::Accumulate => {
                 // Σ of per-step deltas from the chunk start, as 6-vectors.
                 self.accum += action.motion;
                 let target = self.anchor.apply_delta(&CartesianDelta::new(
@@ -368,10 +434,8 @@ impl Executor {
         let delta_obs = p_t.delta_to(&arm_tick.tcp_to_base).to_rotvec6();
         let fresh = self.sample_is_regular(arm_tick.timestamp_ns, arm.control_rate_hz());
         self.last_sample_ns = Some(arm_tick.timestamp_ns);
-        let adapter = match (self.mode, self.adapter.as_mut()) {
-            (ExecMode::Adapter, Some(a)) if fresh => {
-                Some(a.observe(&delta_obs, &arm_tick.executed))
-            }
+        let adapter = match &mut self.execution {
+            Execution::Adapter(a) if fresh => Some(a.observe(&delta_obs, &arm_tick.executed)),
             _ => None,
         };
         self.pos += 1;
@@ -417,7 +481,7 @@ mod tests {
     fn replans_every_n_ticks() {
         let mut arm = LinearArm::new(Mat6::identity(), Vec6::zeros());
         let mut pol = ConstantPolicy::new(Vec6::repeat(0.001), 0.0, 16, ActionTarget::StateDelta);
-        let mut ex = Executor::new(ExecMode::Raw, ExecParams::default(), 16, None).unwrap();
+        let mut ex = Executor::new(Execution::Raw, ExecParams::default(), 16).unwrap();
         let plans: Vec<bool> = (0..12)
             .map(|_| ex.tick(&mut arm, &mut pol).unwrap().replanned)
             .collect();
@@ -430,19 +494,30 @@ mod tests {
     fn refuses_mismatched_policy_and_params() {
         let mut arm = LinearArm::new(Mat6::identity(), Vec6::zeros());
         let mut pol = ConstantPolicy::new(Vec6::zeros(), 0.0, 16, ActionTarget::Command);
-        let mut ex = Executor::new(ExecMode::Raw, ExecParams::default(), 16, None).unwrap();
+        let mut ex = Executor::new(Execution::Raw, ExecParams::default(), 16).unwrap();
         assert!(ex.tick(&mut arm, &mut pol).is_err());
-        assert!(Executor::new(ExecMode::Adapter, ExecParams::default(), 16, None).is_err());
+        assert!(Execution::new(ExecMode::Adapter, None).is_err());
+        let ad = ActionAdapter::identity(params());
+        assert!(Execution::new(ExecMode::Raw, Some(ad.clone())).is_err());
+        assert_eq!(
+            Execution::new(ExecMode::Adapter, Some(ad.clone())).unwrap(),
+            Execution::Adapter(ad)
+        );
+        for mode in [ExecMode::Command, ExecMode::Raw, ExecMode::Accumulate] {
+            let e = Execution::new(mode, None).unwrap();
+            assert_eq!(e.mode(), mode);
+            assert!(e.adapter().is_none());
+        }
         let p = ExecParams {
             execute: 17,
             ..Default::default()
         };
-        assert!(Executor::new(ExecMode::Raw, p, 16, None).is_err());
+        assert!(Executor::new(Execution::Raw, p, 16).is_err());
         let p = ExecParams {
             ensemble_decay: Some(0.1),
             ..Default::default()
         };
-        assert!(Executor::new(ExecMode::Accumulate, p, 16, None).is_err());
+        assert!(Executor::new(Execution::Accumulate, p, 16).is_err());
     }
 
     #[test]
@@ -454,15 +529,15 @@ mod tests {
         let run = |mode| {
             let mut arm = LinearArm::new(a, Vec6::zeros());
             let mut pol = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
-            let mut ex = Executor::new(mode, ExecParams::default(), 16, None).unwrap();
+            let mut ex = Executor::new(mode, ExecParams::default(), 16).unwrap();
             for _ in 0..40 {
                 ex.tick(&mut arm, &mut pol).unwrap();
             }
             arm.pose().position - LinearArm::home().position
         };
         let goal = step.fixed_rows::<3>(0) * 40.0;
-        let raw_err = (run(ExecMode::Raw) - goal).norm();
-        let acc_err = (run(ExecMode::Accumulate) - goal).norm();
+        let raw_err = (run(Execution::Raw) - goal).norm();
+        let acc_err = (run(Execution::Accumulate) - goal).norm();
         assert!((raw_err - 0.4 * goal.norm()).abs() < 1e-9, "{raw_err}");
         assert!(acc_err < 0.5 * raw_err, "acc {acc_err} raw {raw_err}");
     }
@@ -480,7 +555,7 @@ mod tests {
             execute: 1,
             ensemble_decay: Some(0.0),
         };
-        let mut ex = Executor::new(ExecMode::Raw, p, 4, None).unwrap();
+        let mut ex = Executor::new(Execution::Raw, p, 4).unwrap();
         let xs: Vec<f64> = (0..6)
             .map(|_| ex.tick(&mut arm, &mut pol).unwrap().action[0])
             .collect();
@@ -498,7 +573,7 @@ mod tests {
             execute: 1,
             ensemble_decay: Some(50.0),
         };
-        let mut ex = Executor::new(ExecMode::Raw, p, 4, None).unwrap();
+        let mut ex = Executor::new(Execution::Raw, p, 4).unwrap();
         let xs: Vec<f64> = (0..6)
             .map(|_| ex.tick(&mut arm, &mut pol).unwrap().action[0])
             .collect();
@@ -559,7 +634,7 @@ mod tests {
             let step = Vec6::new(0.004, -0.002, 0.001, 0.0, 0.0, 0.01);
             let mut pol = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
             let ad = ActionAdapter::new(w_true, b_true, params());
-            let mut ex = Executor::new(ExecMode::Adapter, ExecParams::default(), 16, Some(ad));
+            let mut ex = Executor::new(Execution::Adapter(ad), ExecParams::default(), 16);
             let ex = ex.as_mut().unwrap();
             let fresh: Vec<bool> = (0..30)
                 .map(|_| ex.tick(&mut arm, &mut pol).unwrap().fresh)
@@ -589,7 +664,7 @@ mod tests {
         );
         let mut pol = ConstantPolicy::new(Vec6::repeat(0.002), 0.0, 16, ActionTarget::StateDelta);
         let ad = ActionAdapter::identity(params());
-        let mut ex = Executor::new(ExecMode::Adapter, ExecParams::default(), 16, Some(ad)).unwrap();
+        let mut ex = Executor::new(Execution::Adapter(ad), ExecParams::default(), 16).unwrap();
         for _ in 0..20 {
             ex.tick(&mut arm, &mut pol).unwrap();
         }

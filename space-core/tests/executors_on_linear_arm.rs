@@ -5,7 +5,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use space_core::calib::{run_calibration, CalibParams};
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
 use space_core::linear_arm::{GoalPolicy, LinearArm};
 use space_core::{ActionAdapter, ActionTarget, AdapterParams, Arm, Mat6, Pose, UpdateRule, Vec6};
 
@@ -58,7 +58,7 @@ fn calibration_fit_recovers_the_inverse_map() {
 
 /// Drive to a goal 12 cm away and 0.2 rad about z with each executor for a
 /// fixed time budget; return the final position error (m).
-fn final_error(mode: ExecMode, adapter: Option<ActionAdapter>) -> f64 {
+fn final_error(execution: Execution) -> f64 {
     let (a, c) = plant();
     let mut arm = LinearArm::new(a, c);
     let start = arm.tcp_to_base();
@@ -66,7 +66,7 @@ fn final_error(mode: ExecMode, adapter: Option<ActionAdapter>) -> f64 {
         nalgebra::Vector3::new(0.08, -0.06, 0.06),
         nalgebra::Vector3::new(0.0, 0.0, 0.2),
     ));
-    let target = if mode == ExecMode::Command {
+    let target = if execution.mode() == ExecMode::Command {
         ActionTarget::Command
     } else {
         ActionTarget::StateDelta
@@ -80,7 +80,7 @@ fn final_error(mode: ExecMode, adapter: Option<ActionAdapter>) -> f64 {
         horizon: 16,
         target,
     };
-    let mut ex = Executor::new(mode, ExecParams::default(), 16, adapter).unwrap();
+    let mut ex = Executor::new(execution, ExecParams::default(), 16).unwrap();
     for _ in 0..20 {
         ex.tick(&mut arm, &mut policy).unwrap();
     }
@@ -92,10 +92,10 @@ fn final_error(mode: ExecMode, adapter: Option<ActionAdapter>) -> f64 {
 fn adapter_executor_reaches_targets_the_others_miss() {
     let (a, c) = plant();
     let ad = calibrated(a, c, UpdateRule::Lms { mu: 0.2 });
-    let e_adapter = final_error(ExecMode::Adapter, Some(ad));
-    let e_raw = final_error(ExecMode::Raw, None);
-    let e_cmd = final_error(ExecMode::Command, None);
-    let e_acc = final_error(ExecMode::Accumulate, None);
+    let e_adapter = final_error(Execution::Adapter(ad));
+    let e_raw = final_error(Execution::Raw);
+    let e_cmd = final_error(Execution::Command);
+    let e_acc = final_error(Execution::Accumulate);
     eprintln!(
         "final error (mm): adapter {:.3}, raw {:.3}, command {:.3}, accumulate {:.3}",
         e_adapter * 1e3,
@@ -133,7 +133,7 @@ fn online_update_absorbs_a_payload_change() {
             horizon: 16,
             target: ActionTarget::StateDelta,
         };
-        let mut ex = Executor::new(ExecMode::Adapter, ExecParams::default(), 16, Some(ad)).unwrap();
+        let mut ex = Executor::new(Execution::Adapter(ad), ExecParams::default(), 16).unwrap();
         // Mean |z error| over the last 10 of 30 ticks (after the transient).
         let mut late_dev_z = 0.0;
         for t in 0..30 {

@@ -2,7 +2,7 @@
 //! checked with the counting global allocator of `space-testkit` in this test
 //! binary.
 
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecParams, Execution, Executor};
 use space_core::linear_arm::{ConstantPolicy, LinearArm};
 use space_core::{ActionAdapter, ActionTarget, AdapterParams, Mat6, UpdateRule, Vec6};
 use space_testkit::alloc::{allocations_during, CountingAllocator};
@@ -49,7 +49,7 @@ fn control_loop_does_not_allocate() {
             execute: if ensemble.is_some() { 1 } else { 4 },
             ensemble_decay: ensemble,
         };
-        let mut ex = Executor::new(ExecMode::Adapter, ep, 16, Some(ad)).unwrap();
+        let mut ex = Executor::new(Execution::Adapter(ad), ep, 16).unwrap();
         let n = allocations_during(|| {
             for _ in 0..200 {
                 ex.tick(&mut arm, &mut pol).unwrap();

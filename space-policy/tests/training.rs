@@ -1,7 +1,7 @@
 //! Training, determinism, co-training, checkpoints and rollouts.
 
 use space_core::dataset::{Episode, SourceKind};
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecParams, Execution, Executor};
 use space_core::linear_arm::LinearArm;
 use space_core::{Action, ActionTarget, Arm, ArmTick, CommandLimits, Mat6, Policy, Pose, Vec6};
 use space_policy::toy::{reach_episodes, ToyConfig};
@@ -572,7 +572,7 @@ fn the_core_executor_drives_the_policy_to_the_goal() {
         goal_yaw: ep.steps[0].task_obs[6],
     };
     let d0 = (start.position - goal).norm();
-    let mut exec = Executor::new(ExecMode::Raw, ExecParams::default(), 16, None).unwrap();
+    let mut exec = Executor::new(Execution::Raw, ExecParams::default(), 16).unwrap();
     for _ in 0..40 {
         exec.tick(&mut arm, &mut policy).unwrap();
     }

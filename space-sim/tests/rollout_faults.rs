@@ -5,7 +5,7 @@
 //! records what happened to every run.
 
 use nalgebra::SVector;
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecParams, Execution, Executor};
 use space_core::{Action, ActionAdapter, ActionTarget, AdapterParams, Arm, Mat6, Policy, Vec6};
 use space_sim::arm::FR3_HOME;
 use space_sim::faults::{FaultKind, FaultPlan, LatencySpike, TorqueLimit, Window};
@@ -43,7 +43,7 @@ fn adapter_exec() -> Executor {
         Vec6::zeros(),
         AdapterParams::default().check().unwrap(),
     );
-    Executor::new(ExecMode::Adapter, p, 1, Some(ad)).unwrap()
+    Executor::new(Execution::Adapter(ad), p, 1).unwrap()
 }
 
 fn window(start_s: f64, duration_s: f64) -> Window {
@@ -245,7 +245,7 @@ fn a_slipping_object_falls_and_cannot_be_regrasped_until_the_gripper_opens() {
         execute: 1,
         ..Default::default()
     };
-    let mut exec = Executor::new(ExecMode::Command, p, 1, None).unwrap();
+    let mut exec = Executor::new(Execution::Command, p, 1).unwrap();
     let mut expert = Expert::new(TaskKind::PnpBox, ExpertParams::default());
     let o = evaluate(
         &mut env,

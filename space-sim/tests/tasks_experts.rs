@@ -84,7 +84,7 @@ fn hand_held_demos_succeed_without_commands() {
 
 #[test]
 fn the_expert_runs_through_the_executor() {
-    use space_core::exec::{ExecMode, ExecParams, Executor};
+    use space_core::exec::{ExecParams, Execution, Executor};
     let kind = TaskKind::PnpBox;
     let mut env = TaskEnv::fr3(Task::of(kind), &ArmSpec::default()).unwrap();
     env.reset_eval(0, 5).unwrap();
@@ -93,7 +93,7 @@ fn the_expert_runs_through_the_executor() {
         execute: 1,
         ensemble_decay: None,
     };
-    let mut exec = Executor::new(ExecMode::Command, params, 1, None).unwrap();
+    let mut exec = Executor::new(Execution::Command, params, 1).unwrap();
     while !space_sim::tasks::TaskEnv::done(&env) {
         exec.tick(&mut env, &mut expert).unwrap();
     }

@@ -3,7 +3,7 @@
 //! the rollout with a reason instead of an error, an idle one runs into the
 //! time limit, and evaluations are deterministic.
 
-use space_core::exec::{ExecMode, ExecParams, Executor};
+use space_core::exec::{ExecParams, Execution, Executor};
 use space_core::linear_arm::ConstantPolicy;
 use space_core::{ActionTarget, Vec6};
 use space_sim::robots::ArmSpec;
@@ -16,7 +16,7 @@ fn command_exec(h: usize) -> Executor {
         execute: 1,
         ..Default::default()
     };
-    Executor::new(ExecMode::Command, p, h, None).unwrap()
+    Executor::new(Execution::Command, p, h).unwrap()
 }
 
 #[test]
