@@ -108,6 +108,7 @@ impl Default for AdapterParams {
 /// [`AdapterParams`] that passed [`AdapterParams::check`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "AdapterParams", into = "AdapterParams")]
+#[must_use = "validated parameters do nothing until an adapter is built with them"]
 pub struct ValidAdapterParams(AdapterParams);
 
 impl ValidAdapterParams {
@@ -233,6 +234,7 @@ pub struct LeastSquares {
 
 /// Outcome of a calibration fit.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[must_use = "a fit does nothing until an adapter is built from it"]
 pub struct CalibrationFit {
     /// Fitted map from state delta to command.
     pub w: Mat6,

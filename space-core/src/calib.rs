@@ -111,6 +111,7 @@ impl Default for CalibParams {
 
 /// [`CalibParams`] that passed [`CalibParams::check`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[must_use = "validated parameters do nothing until a calibration motion is built with them"]
 pub struct ValidCalibParams(CalibParams);
 
 impl ValidCalibParams {

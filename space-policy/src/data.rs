@@ -57,18 +57,21 @@ impl Source {
     }
 
     /// Set the action target.
+    #[must_use = "returns the changed source"]
     pub fn with_target(mut self, target: ActionTarget) -> Self {
         self.target = target;
         self
     }
 
     /// Set proprio masking.
+    #[must_use = "returns the changed source"]
     pub fn with_proprio_mask(mut self, mask: bool) -> Self {
         self.proprio_mask = mask;
         self
     }
 
     /// Set the sampling weight.
+    #[must_use = "returns the changed source"]
     pub fn with_weight(mut self, weight: f64) -> Self {
         self.weight = weight;
         self

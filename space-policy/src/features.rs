@@ -177,6 +177,7 @@ fn write_fixed(tcp: &Pose, gripper_width: f64, out: &mut [f32]) {
 /// [`FeatureSpec`]'s layout. Any `AsRef<[f32]>` (a `Vec<f32>`, an array)
 /// works as well.
 #[derive(Clone, Debug, Default, PartialEq)]
+#[must_use]
 pub struct Observation {
     /// The raw (un-normalised) feature vector.
     pub features: Vec<f32>,

@@ -1,1 +1,2 @@
 //! Integration tests live under tests/.
+#![forbid(unsafe_code)]

@@ -2,6 +2,7 @@
 //! poses into state deltas and refit the adapter from the recorded
 //! (delta, executed command) pairs: the refit matches the arm's true inverse,
 //! so a dataset written by one program calibrates a robot in another.
+#![forbid(unsafe_code)]
 
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};

@@ -115,6 +115,7 @@ impl std::fmt::Debug for EpisodeReader {
 /// A damaged-file-tolerant read: the complete episodes before any damage, and
 /// the damage, if there was any.
 #[derive(Debug)]
+#[must_use = "the damage, if any, is in `error`"]
 pub struct PartialRead {
     /// Every complete episode before the first damage (all of them when
     /// `error` is `None`), in file order.
