@@ -26,7 +26,6 @@
 
 use std::collections::HashMap;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, TensorView};
@@ -80,28 +79,13 @@ pub(crate) fn u32_bytes(x: &[u32]) -> Vec<u8> {
     x.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
-/// Write `bytes` to `path` atomically (temporary file + sync + rename).
+/// Write `bytes` to `path` atomically: [`space_core::util::write_atomic`]
+/// (a temporary file unique per call, sync, rename, directory sync).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
-    let res = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if let Err(e) = res {
-        let _ = fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
-    }
-    if let Ok(d) = fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    space_core::util::write_atomic(path, bytes).map_err(|e| match e {
+        space_core::Error::Io { path, source } => Error::Io { path, source },
+        other => other.into(),
+    })
 }
 
 pub(crate) fn read(path: &Path) -> Result<Vec<u8>> {
