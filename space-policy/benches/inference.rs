@@ -7,24 +7,15 @@
 //! GEMV runs at L3 bandwidth, not at the FMA peak.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use space_core::dataset::SourceKind;
 use space_core::{Action, Policy};
-use space_policy::toy::{reach_episodes, ToyConfig};
-use space_policy::{ModelConfig, Source, TrainConfig, Trainer};
+use space_policy::{Source, TrainConfig, Trainer};
+
+mod common;
 
 fn bench(c: &mut Criterion) {
-    let eps = reach_episodes(&ToyConfig {
-        episodes: 4,
-        steps: 20,
-        extra_obs: 14,
-        source: SourceKind::Robot,
-        ..ToyConfig::default()
-    });
+    let eps = common::reach_32(4, 20);
     let config = TrainConfig {
-        model: ModelConfig {
-            hidden: vec![256, 256, 256],
-            ..ModelConfig::default()
-        },
+        model: common::model_3x256(),
         epochs: 1,
         batch_size: 32,
         ..TrainConfig::default()

@@ -19,27 +19,15 @@
 //! one thread is about 87 % of the core's measured FMA peak (~47 GFLOP/s).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use space_core::dataset::SourceKind;
-use space_policy::toy::{reach_episodes, ToyConfig};
-use space_policy::{
-    Activation, ModelConfig, OptimizerConfig, OptimizerKind, Source, TrainConfig, Trainer,
-};
+use space_policy::{OptimizerConfig, OptimizerKind, Source, TrainConfig, Trainer};
+
+mod common;
 
 fn trainer(batch: usize, threads: usize) -> Trainer {
     // 10 fixed features + 8 goal features + 14 distractors = 32 inputs
-    let eps = reach_episodes(&ToyConfig {
-        episodes: 100,
-        steps: 50,
-        extra_obs: 14,
-        source: SourceKind::Robot,
-        ..ToyConfig::default()
-    });
+    let eps = common::reach_32(100, 50);
     let config = TrainConfig {
-        model: ModelConfig {
-            hidden: vec![256, 256, 256],
-            activation: Activation::Relu,
-            layer_norm: false,
-        },
+        model: common::model_3x256(),
         horizon: 16,
         batch_size: batch,
         threads,

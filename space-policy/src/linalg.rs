@@ -1,65 +1,71 @@
-//! Dense `f32` kernels: GEMM through the `gemm` crate for training, a
-//! hand-written AVX2/FMA GEMV for single-observation inference.
+//! Dense `f32` kernels: GEMM through the `gemm` crate for training, a GEMV
+//! for single-observation inference (one safe body, compiled for AVX2/FMA
+//! when the CPU has them, as in `optim.rs`).
 //!
-//! All matrices are row-major and contiguous. Every function checks its
-//! slice lengths before the unsafe call.
+//! Matrices are row-major and contiguous, read transposed through strides
+//! ([`Mat`]). Two calls are unsafe: into `gemm`, after the slices are
+//! checked against the strides, and into the AVX2/FMA build of the GEMV
+//! body, after the CPU features are detected (the body itself is safe code).
 
-/// `C (m×n) = [C +] A (m×k) · Bᵀ`, `B` stored `n×k` (a PyTorch `Linear`
-/// weight): the forward pass `Y = X Wᵀ`.
-pub(crate) fn matmul_abt(
-    m: usize,
-    k: usize,
-    n: usize,
-    a: &[f32],
-    b: &[f32],
-    c: &mut [f32],
-    acc: bool,
-) {
-    assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n);
-    if m == 0 || n == 0 {
-        return;
+/// A matrix operand of [`matmul`]: its elements and the strides between
+/// columns and between rows.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Mat<'a> {
+    data: &'a [f32],
+    col_stride: usize,
+    row_stride: usize,
+}
+
+impl<'a> Mat<'a> {
+    /// A row-major matrix with `cols` columns.
+    pub(crate) fn rows(data: &'a [f32], cols: usize) -> Self {
+        Self {
+            data,
+            col_stride: 1,
+            row_stride: cols,
+        }
     }
-    // SAFETY: lengths checked above; strides describe in-bounds row-major views.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            acc,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            k as isize,
-            1,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        )
+
+    /// The transpose of a row-major matrix stored with `cols` columns (a
+    /// PyTorch `Linear` weight `n_out × n_in` read as `Wᵀ`).
+    pub(crate) fn transposed(data: &'a [f32], cols: usize) -> Self {
+        Self {
+            data,
+            col_stride: cols,
+            row_stride: 1,
+        }
+    }
+
+    /// Elements a `rows × cols` matrix with these strides addresses.
+    fn span(&self, rows: usize, cols: usize) -> usize {
+        if rows == 0 || cols == 0 {
+            0
+        } else {
+            (rows - 1) * self.row_stride + (cols - 1) * self.col_stride + 1
+        }
     }
 }
 
-/// `C (m×n) = [C +] A (m×k) · B (k×n)`: the input gradient `dX = dY W`.
-pub(crate) fn matmul_ab(
+/// `C (m×n) = [C +] A (m×k) · B (k×n)`, `C` row-major and contiguous: the
+/// forward pass `Y = X Wᵀ` with `B` a [`Mat::transposed`] weight, the
+/// input gradient `dX = dY W`, the weight gradient `dW = dYᵀ X`.
+pub(crate) fn matmul(
     m: usize,
     k: usize,
     n: usize,
-    a: &[f32],
-    b: &[f32],
+    a: Mat<'_>,
+    b: Mat<'_>,
     c: &mut [f32],
     acc: bool,
 ) {
-    assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    assert!(a.span(m, k) <= a.data.len() && b.span(k, n) <= b.data.len() && c.len() >= m * n);
     if m == 0 || n == 0 {
         return;
     }
-    // SAFETY: as in `matmul_abt`.
+    let s = |x: usize| x as isize;
+    // SAFETY: lengths checked above against the strides, so every element
+    // addressed lies in its slice; `c` is borrowed mutably, so it aliases
+    // neither `a` nor `b`.
     unsafe {
         gemm::gemm(
             m,
@@ -67,55 +73,14 @@ pub(crate) fn matmul_ab(
             k,
             c.as_mut_ptr(),
             1,
-            n as isize,
+            s(n),
             acc,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        )
-    }
-}
-
-/// `C (m×n) = [C +] Aᵀ · B`, `A` stored `k×m`, `B` stored `k×n`: the
-/// weight gradient `dW = dYᵀ X`.
-pub(crate) fn matmul_atb(
-    m: usize,
-    k: usize,
-    n: usize,
-    a: &[f32],
-    b: &[f32],
-    c: &mut [f32],
-    acc: bool,
-) {
-    assert!(a.len() >= k * m && b.len() >= k * n && c.len() >= m * n);
-    if m == 0 || n == 0 {
-        return;
-    }
-    // SAFETY: as in `matmul_abt`.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            acc,
-            a.as_ptr(),
-            m as isize,
-            1,
-            b.as_ptr(),
-            1,
-            n as isize,
+            a.data.as_ptr(),
+            s(a.col_stride),
+            s(a.row_stride),
+            b.data.as_ptr(),
+            s(b.col_stride),
+            s(b.row_stride),
             1.0,
             1.0,
             false,
@@ -134,14 +99,15 @@ pub(crate) fn gemv_bias(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports the features; lengths checked above.
-            unsafe { gemv_avx2(w, x, b, y) };
+            // SAFETY: the CPU supports AVX2 and FMA.
+            unsafe { gemv_avx2_fma(w, x, b, y) };
             return;
         }
     }
     gemv_scalar(w, x, b, y);
 }
 
+/// Without FMA: eight running sums per row, added in order.
 fn gemv_scalar(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
     let k = x.len();
     for (j, yj) in y.iter_mut().enumerate() {
@@ -162,94 +128,108 @@ fn gemv_scalar(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
     }
 }
 
+/// [`gemv_fused`] compiled for AVX2 and FMA: the lane loops become 256-bit
+/// fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn gemv_avx2(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
-    use std::arch::x86_64::*;
+unsafe fn gemv_avx2_fma(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
+    gemv_fused(w, x, b, y)
+}
 
-    #[inline(always)]
-    unsafe fn hsum(v: __m256) -> f32 {
-        let lo = _mm256_castps256_ps128(v);
-        let hi = _mm256_extractf128_ps(v, 1);
-        let s = _mm_add_ps(lo, hi);
-        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-        let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
-        _mm_cvtss_f32(s)
+/// `s` as an array (its length is `N` where this is called).
+#[inline(always)]
+fn arr<const N: usize>(s: &[f32]) -> &[f32; N] {
+    s.try_into().expect("a chunk of N")
+}
+
+/// `acc[l] = w[l] · x[l] + acc[l]`, fused (one rounding).
+#[inline(always)]
+fn fma8(acc: &mut [f32; 8], w: &[f32; 8], x: &[f32; 8]) {
+    for l in 0..8 {
+        acc[l] = w[l].mul_add(x[l], acc[l]);
     }
+}
 
+/// The sum of eight lanes as a 256-bit register's horizontal add takes it:
+/// the halves, then pairs, then the last two.
+#[inline(always)]
+fn hsum8(v: [f32; 8]) -> f32 {
+    let s: [f32; 4] = std::array::from_fn(|i| v[i] + v[i + 4]);
+    (s[0] + s[2]) + (s[1] + s[3])
+}
+
+/// `s` plus the products of the columns from `k8` on, one by one.
+#[inline(always)]
+fn tail(mut s: f32, row: &[f32], x: &[f32], k8: usize) -> f32 {
+    for (r, xv) in row[k8..].iter().zip(&x[k8..]) {
+        s += r * xv;
+    }
+    s
+}
+
+/// The GEMV with fused multiply-adds: four rows at a time with two
+/// accumulators per row (eight independent FMA chains) over 16-column
+/// blocks, one more 8-column block, then the rest of the row one by one;
+/// the last `n mod 4` rows with one accumulator. The summation order is
+/// fixed, so the result is the same bits wherever it runs.
+#[inline(always)]
+fn gemv_fused(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
     let (n, k) = (y.len(), x.len());
-    let k16 = k / 16 * 16;
-    let k8 = k / 8 * 8;
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let mut j = 0;
-    // Four rows at a time, two accumulators per row (8 independent FMA chains).
-    while j + 4 <= n {
-        let r0 = wp.add(j * k);
-        let r1 = wp.add((j + 1) * k);
-        let r2 = wp.add((j + 2) * k);
-        let r3 = wp.add((j + 3) * k);
-        let mut a0 = _mm256_setzero_ps();
-        let mut a1 = _mm256_setzero_ps();
-        let mut a2 = _mm256_setzero_ps();
-        let mut a3 = _mm256_setzero_ps();
-        let mut b0 = _mm256_setzero_ps();
-        let mut b1 = _mm256_setzero_ps();
-        let mut b2 = _mm256_setzero_ps();
-        let mut b3 = _mm256_setzero_ps();
-        let mut c = 0;
-        while c < k16 {
-            let xa = _mm256_loadu_ps(xp.add(c));
-            let xb = _mm256_loadu_ps(xp.add(c + 8));
-            a0 = _mm256_fmadd_ps(_mm256_loadu_ps(r0.add(c)), xa, a0);
-            a1 = _mm256_fmadd_ps(_mm256_loadu_ps(r1.add(c)), xa, a1);
-            a2 = _mm256_fmadd_ps(_mm256_loadu_ps(r2.add(c)), xa, a2);
-            a3 = _mm256_fmadd_ps(_mm256_loadu_ps(r3.add(c)), xa, a3);
-            b0 = _mm256_fmadd_ps(_mm256_loadu_ps(r0.add(c + 8)), xb, b0);
-            b1 = _mm256_fmadd_ps(_mm256_loadu_ps(r1.add(c + 8)), xb, b1);
-            b2 = _mm256_fmadd_ps(_mm256_loadu_ps(r2.add(c + 8)), xb, b2);
-            b3 = _mm256_fmadd_ps(_mm256_loadu_ps(r3.add(c + 8)), xb, b3);
-            c += 16;
+    if k == 0 {
+        for (yj, bj) in y.iter_mut().zip(b) {
+            *yj = bj + 0.0;
         }
-        if c < k8 {
-            let xa = _mm256_loadu_ps(xp.add(c));
-            a0 = _mm256_fmadd_ps(_mm256_loadu_ps(r0.add(c)), xa, a0);
-            a1 = _mm256_fmadd_ps(_mm256_loadu_ps(r1.add(c)), xa, a1);
-            a2 = _mm256_fmadd_ps(_mm256_loadu_ps(r2.add(c)), xa, a2);
-            a3 = _mm256_fmadd_ps(_mm256_loadu_ps(r3.add(c)), xa, a3);
-        }
-        let mut s = [
-            hsum(_mm256_add_ps(a0, b0)),
-            hsum(_mm256_add_ps(a1, b1)),
-            hsum(_mm256_add_ps(a2, b2)),
-            hsum(_mm256_add_ps(a3, b3)),
-        ];
-        for cc in k8..k {
-            let xv = *xp.add(cc);
-            s[0] += *r0.add(cc) * xv;
-            s[1] += *r1.add(cc) * xv;
-            s[2] += *r2.add(cc) * xv;
-            s[3] += *r3.add(cc) * xv;
-        }
-        for (i, si) in s.iter().enumerate() {
-            *y.get_unchecked_mut(j + i) = *b.get_unchecked(j + i) + si;
-        }
-        j += 4;
+        return;
     }
-    while j < n {
-        let r = wp.add(j * k);
-        let mut a = _mm256_setzero_ps();
-        let mut c = 0;
-        while c < k8 {
-            a = _mm256_fmadd_ps(_mm256_loadu_ps(r.add(c)), _mm256_loadu_ps(xp.add(c)), a);
-            c += 8;
+    let k8 = k / 8 * 8;
+    let n4 = n / 4 * 4;
+    // The 8-column block after the 16-column ones, if there is one.
+    let x8 = x.chunks_exact(16).remainder().get(..8);
+    let rows4 = y[..n4]
+        .chunks_exact_mut(4)
+        .zip(b.chunks_exact(4))
+        .zip(w.chunks_exact(4 * k));
+    for ((y4, b4), block) in rows4 {
+        let (r0, block) = block.split_at(k);
+        let (r1, block) = block.split_at(k);
+        let (r2, r3) = block.split_at(k);
+        let r = [r0, r1, r2, r3];
+        let mut lo = [[0.0f32; 8]; 4];
+        let mut hi = [[0.0f32; 8]; 4];
+        let blocks = x
+            .chunks_exact(16)
+            .zip(r0.chunks_exact(16))
+            .zip(r1.chunks_exact(16))
+            .zip(r2.chunks_exact(16))
+            .zip(r3.chunks_exact(16));
+        for ((((xc, c0), c1), c2), c3) in blocks {
+            let (xa, xb) = (arr::<8>(&xc[..8]), arr::<8>(&xc[8..]));
+            for (i, ci) in [c0, c1, c2, c3].into_iter().enumerate() {
+                fma8(&mut lo[i], arr(&ci[..8]), xa);
+                fma8(&mut hi[i], arr(&ci[8..]), xb);
+            }
         }
-        let mut s = hsum(a);
-        for cc in k8..k {
-            s += *r.add(cc) * *xp.add(cc);
+        if let Some(xa) = x8 {
+            let at = k / 16 * 16;
+            for (i, ri) in r.into_iter().enumerate() {
+                fma8(&mut lo[i], arr(&ri[at..at + 8]), arr(xa));
+            }
         }
-        *y.get_unchecked_mut(j) = *b.get_unchecked(j) + s;
-        j += 1;
+        for (i, ((yj, bj), ri)) in y4.iter_mut().zip(b4).zip(r).enumerate() {
+            let s = hsum8(std::array::from_fn(|l| lo[i][l] + hi[i][l]));
+            *yj = bj + tail(s, ri, x, k8);
+        }
+    }
+    let rest = y[n4..]
+        .iter_mut()
+        .zip(&b[n4..])
+        .zip(w[n4 * k..].chunks_exact(k));
+    for ((yj, bj), row) in rest {
+        let mut a = [0.0f32; 8];
+        for (xc, rc) in x.chunks_exact(8).zip(row.chunks_exact(8)) {
+            fma8(&mut a, arr(rc), arr(xc));
+        }
+        *yj = bj + tail(hsum8(a), row, x, k8);
     }
 }
 
@@ -284,7 +264,15 @@ mod tests {
         let b = data(n * k, 2);
         let want = naive_abt(m, k, n, &a, &b);
         let mut c = vec![0.0; m * n];
-        matmul_abt(m, k, n, &a, &b, &mut c, false);
+        matmul(
+            m,
+            k,
+            n,
+            Mat::rows(&a, k),
+            Mat::transposed(&b, k),
+            &mut c,
+            false,
+        );
         for (x, y) in c.iter().zip(&want) {
             assert!((x - y).abs() < 1e-5);
         }
@@ -296,7 +284,7 @@ mod tests {
             }
         }
         let mut c2 = vec![1.0; m * n];
-        matmul_ab(m, k, n, &a, &bt, &mut c2, true);
+        matmul(m, k, n, Mat::rows(&a, k), Mat::rows(&bt, n), &mut c2, true);
         for (x, y) in c2.iter().zip(&want) {
             assert!((x - 1.0 - y).abs() < 1e-5);
         }
@@ -308,9 +296,62 @@ mod tests {
             }
         }
         let mut c3 = vec![0.0; m * n];
-        matmul_atb(m, k, n, &at, &bt, &mut c3, false);
+        matmul(
+            m,
+            k,
+            n,
+            Mat::transposed(&at, m),
+            Mat::rows(&bt, n),
+            &mut c3,
+            false,
+        );
         for (x, y) in c3.iter().zip(&want) {
             assert!((x - y).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    #[should_panic]
+    fn matmul_refuses_short_operands() {
+        let (m, k, n) = (3, 4, 5);
+        let a = vec![0.0; m * k];
+        let b = vec![0.0; n * k - 1];
+        let mut c = vec![0.0; m * n];
+        matmul(
+            m,
+            k,
+            n,
+            Mat::rows(&a, k),
+            Mat::transposed(&b, k),
+            &mut c,
+            false,
+        );
+    }
+
+    /// The AVX2/FMA build of the fused body gives the same bits as the
+    /// same body compiled without them (libm's `fmaf`): vectorising it
+    /// changes nothing, so inference is the same wherever FMA exists.
+    #[test]
+    fn gemv_fused_is_the_same_bits_with_and_without_avx2() {
+        for n in [1, 3, 4, 5, 8, 13, 112, 256] {
+            for k in [0, 1, 7, 8, 9, 15, 16, 17, 23, 32, 40, 256] {
+                let w = data(n * k, 6);
+                let x = data(k, 7);
+                let b = data(n, 8);
+                let mut plain = vec![0.0; n];
+                gemv_fused(&w, &x, &b, &mut plain);
+                let mut y = vec![0.0; n];
+                gemv_bias(&w, &x, &b, &mut y);
+                #[cfg(target_arch = "x86_64")]
+                if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                    let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&y), bits(&plain), "n {n} k {k}");
+                }
+                for j in 0..n {
+                    let want = naive_abt(1, k, n, &x, &w)[j] + b[j];
+                    assert!((plain[j] - want).abs() < 1e-4, "n {n} k {k} j {j}");
+                }
+            }
         }
     }
 

@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::linalg::{gemv_bias, matmul_ab, matmul_abt, matmul_atb};
+use crate::linalg::{gemv_bias, matmul, Mat};
 use crate::{Error, Result};
 
 /// `LayerNorm`'s epsilon (PyTorch's default).
@@ -114,6 +114,86 @@ struct LinearAt {
     n_out: usize,
 }
 
+impl LinearAt {
+    /// The weight, `n_out × n_in` row-major, in the parameters `p`.
+    fn weight<'p>(&self, p: &'p [f32]) -> &'p [f32] {
+        &p[self.w..self.w + self.n_in * self.n_out]
+    }
+
+    /// `z = bias + input Wᵀ` for `rows` inputs.
+    fn forward(&self, p: &[f32], input: &[f32], rows: usize, z: &mut [f32]) {
+        fill_rows(z, &p[self.b..self.b + self.n_out]);
+        let w = Mat::transposed(self.weight(p), self.n_in);
+        matmul(
+            rows,
+            self.n_in,
+            self.n_out,
+            Mat::rows(input, self.n_in),
+            w,
+            z,
+            true,
+        );
+    }
+
+    /// The weight and bias gradients (`dW = dyᵀ input`, `db` = column sums
+    /// of `dy`) into their places in `grad`, overwritten.
+    fn param_grad(&self, dy: &[f32], input: &[f32], rows: usize, grad: &mut [f32]) {
+        let (n_in, n_out) = (self.n_in, self.n_out);
+        let dw = &mut grad[self.w..self.w + n_in * n_out];
+        let x = Mat::rows(input, n_in);
+        matmul(n_out, rows, n_in, Mat::transposed(dy, n_out), x, dw, false);
+        col_sums(dy, n_out, &mut grad[self.b..self.b + n_out]);
+    }
+
+    /// The input gradient `dx = dy W`, overwritten.
+    fn input_grad(&self, p: &[f32], dy: &[f32], rows: usize, dx: &mut [f32]) {
+        let w = Mat::rows(self.weight(p), self.n_in);
+        matmul(
+            rows,
+            self.n_out,
+            self.n_in,
+            Mat::rows(dy, self.n_out),
+            w,
+            dx,
+            false,
+        );
+    }
+}
+
+/// The flat parameter layout being built: tensors named after the
+/// equivalent `torch.nn.Sequential`'s modules (`net.<module>.<name>`).
+#[derive(Default)]
+struct Layout {
+    tensors: Vec<TensorInfo>,
+    /// Elements laid out so far.
+    offset: usize,
+    /// Index of the current `Sequential` module.
+    module: usize,
+}
+
+impl Layout {
+    /// Lay out `net.<module>.<name>` of `shape`; returns its offset.
+    fn push(&mut self, name: &str, shape: Vec<usize>, decay: bool) -> usize {
+        let at = self.offset;
+        self.offset += shape.iter().product::<usize>();
+        self.tensors.push(TensorInfo {
+            name: format!("net.{}.{name}", self.module),
+            shape,
+            offset: at,
+            decay,
+        });
+        at
+    }
+
+    /// Lay out a `Linear(n_in, n_out)` module (weight, then bias).
+    fn linear(&mut self, n_in: usize, n_out: usize) -> LinearAt {
+        let w = self.push("weight", vec![n_out, n_in], true);
+        let b = self.push("bias", vec![n_out], false);
+        self.module += 1;
+        LinearAt { w, b, n_in, n_out }
+    }
+}
+
 #[derive(Clone, Copy, Debug)]
 struct HiddenAt {
     lin: LinearAt,
@@ -159,65 +239,27 @@ impl Mlp {
     /// A network with all parameters zero (to be filled by a loader).
     pub fn zeros(config: MlpConfig) -> Result<Self> {
         config.validate()?;
-        let mut tensors = Vec::new();
-        let mut offset = 0usize;
-        let mut module = 0usize;
-        let mut push = |tensors: &mut Vec<TensorInfo>, name: String, shape: Vec<usize>, decay| {
-            let at = offset;
-            offset += shape.iter().product::<usize>();
-            tensors.push(TensorInfo {
-                name,
-                shape,
-                offset: at,
-                decay,
-            });
-            at
-        };
+        let mut layout = Layout::default();
         let mut hidden = Vec::new();
         let mut n_in = config.input_dim;
         for &n in &config.hidden {
-            let w = push(
-                &mut tensors,
-                format!("net.{module}.weight"),
-                vec![n, n_in],
-                true,
-            );
-            let b = push(&mut tensors, format!("net.{module}.bias"), vec![n], false);
-            module += 1;
+            let lin = layout.linear(n_in, n);
             let norm = if config.layer_norm {
-                let g = push(&mut tensors, format!("net.{module}.weight"), vec![n], false);
-                let bb = push(&mut tensors, format!("net.{module}.bias"), vec![n], false);
-                module += 1;
+                let g = layout.push("weight", vec![n], false);
+                let bb = layout.push("bias", vec![n], false);
+                layout.module += 1;
                 Some((g, bb))
             } else {
                 None
             };
-            module += 1; // the activation module
-            hidden.push(HiddenAt {
-                lin: LinearAt {
-                    w,
-                    b,
-                    n_in,
-                    n_out: n,
-                },
-                norm,
-            });
+            layout.module += 1; // the activation module
+            hidden.push(HiddenAt { lin, norm });
             n_in = n;
         }
-        let n = config.output_dim;
-        let w = push(
-            &mut tensors,
-            format!("net.{module}.weight"),
-            vec![n, n_in],
-            true,
-        );
-        let b = push(&mut tensors, format!("net.{module}.bias"), vec![n], false);
-        let out = LinearAt {
-            w,
-            b,
-            n_in,
-            n_out: n,
-        };
+        let out = layout.linear(n_in, config.output_dim);
+        let Layout {
+            tensors, offset, ..
+        } = layout;
         Ok(Self {
             config,
             params: vec![0.0; offset],
@@ -353,16 +395,7 @@ impl Mlp {
             } else {
                 &mut *pre
             };
-            fill_rows(z, &p[l.b..l.b + l.n_out]);
-            matmul_abt(
-                rows,
-                l.n_in,
-                l.n_out,
-                input,
-                &p[l.w..l.w + l.n_in * l.n_out],
-                z,
-                true,
-            );
+            l.forward(p, input, rows, z);
             if let Some((g, b)) = h.norm {
                 let gamma = &p[g..g + l.n_out];
                 let beta = &p[b..b + l.n_out];
@@ -389,17 +422,7 @@ impl Mlp {
             0 => x,
             n => &ws.post[n - 1][..rows * l.n_in],
         };
-        let out = &mut ws.out[..rows * l.n_out];
-        fill_rows(out, &p[l.b..l.b + l.n_out]);
-        matmul_abt(
-            rows,
-            l.n_in,
-            l.n_out,
-            input,
-            &p[l.w..l.w + l.n_in * l.n_out],
-            out,
-            true,
-        );
+        l.forward(p, input, rows, &mut ws.out[..rows * l.n_out]);
         &ws.out[..rows * l.n_out]
     }
 
@@ -425,30 +448,13 @@ impl Mlp {
             } else {
                 &ws.post[nh - 1][..rows * l.n_in]
             };
-            matmul_atb(
-                l.n_out,
-                rows,
-                l.n_in,
-                dy,
-                input,
-                &mut grad[l.w..l.w + l.n_in * l.n_out],
-                false,
-            );
-            col_sums(dy, l.n_out, &mut grad[l.b..l.b + l.n_out]);
+            l.param_grad(dy, input, rows, grad);
         }
         if nh == 0 {
             return;
         }
         // dh of the last hidden layer's output.
-        matmul_ab(
-            rows,
-            l.n_out,
-            l.n_in,
-            dy,
-            &p[l.w..l.w + l.n_in * l.n_out],
-            &mut ws.da[..rows * l.n_in],
-            false,
-        );
+        l.input_grad(p, dy, rows, &mut ws.da[..rows * l.n_in]);
         for i in (0..nh).rev() {
             let h = self.hidden[i];
             let l = h.lin;
@@ -497,26 +503,9 @@ impl Mlp {
             } else {
                 &ws.post[i - 1][..rows * l.n_in]
             };
-            matmul_atb(
-                n,
-                rows,
-                l.n_in,
-                d,
-                input,
-                &mut grad[l.w..l.w + l.n_in * n],
-                false,
-            );
-            col_sums(d, n, &mut grad[l.b..l.b + n]);
+            l.param_grad(d, input, rows, grad);
             if i > 0 {
-                matmul_ab(
-                    rows,
-                    n,
-                    l.n_in,
-                    d,
-                    &p[l.w..l.w + l.n_in * n],
-                    &mut ws.db[..rows * l.n_in],
-                    false,
-                );
+                l.input_grad(p, d, rows, &mut ws.db[..rows * l.n_in]);
                 std::mem::swap(&mut ws.da, &mut ws.db);
             }
         }
