@@ -396,14 +396,10 @@ impl RecordStats {
         }
     }
 
-    /// Median completion time of the successful attempts, s.
+    /// Median completion time of the successful attempts, s (the mean of
+    /// the middle pair for an even count, as every median here).
     pub fn median_completion_s(&self) -> Option<f64> {
-        let mut t = self.completion_times_s.clone();
-        if t.is_empty() {
-            return None;
-        }
-        t.sort_by(f64::total_cmp);
-        Some(t[t.len() / 2])
+        super::rollout::median(self.completion_times_s.clone())
     }
 }
 

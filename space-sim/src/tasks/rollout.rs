@@ -256,10 +256,18 @@ pub fn mean_tracking_error_mm(outcomes: &[RolloutOutcome]) -> Option<f64> {
 
 /// Median completion time of the successful rollouts, s.
 pub fn median_completion_s(outcomes: &[RolloutOutcome]) -> Option<f64> {
-    let mut t: Vec<f64> = outcomes
-        .iter()
-        .filter_map(|o| o.completion_time_s)
-        .collect();
+    median(
+        outcomes
+            .iter()
+            .filter_map(|o| o.completion_time_s)
+            .collect(),
+    )
+}
+
+/// The median of `t`: the middle value, the mean of the middle pair for an
+/// even count, `None` for none. The one definition of every
+/// `median_completion_s` (evaluation and recording).
+pub(crate) fn median(mut t: Vec<f64>) -> Option<f64> {
     if t.is_empty() {
         return None;
     }
@@ -315,6 +323,20 @@ mod tests {
         assert_eq!(
             median_completion_s(&[o(Some(3.0)), o(Some(1.0)), o(Some(2.0))]),
             Some(2.0)
+        );
+    }
+
+    #[test]
+    fn recording_and_evaluation_share_one_median() {
+        let stats = |t: &[f64]| crate::tasks::record::RecordStats {
+            completion_times_s: t.to_vec(),
+            ..Default::default()
+        };
+        assert_eq!(stats(&[]).median_completion_s(), None);
+        assert_eq!(stats(&[3.0, 1.0, 2.0]).median_completion_s(), Some(2.0));
+        assert_eq!(
+            stats(&[4.0, 1.0, 3.0, 2.0]).median_completion_s(),
+            Some(2.5)
         );
     }
 }
