@@ -3,21 +3,11 @@
 //! the same weights) or restarts cleanly.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
-fn space() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_space"));
-    c.stdout(Stdio::null()).stderr(Stdio::piped());
-    c
-}
-
-fn run_ok(c: &mut Command) -> String {
-    let out = c.output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "{err}");
-    err
-}
+mod common;
+use common::{assert_same_experiments, json, run_ok, space_child, REPRODUCE_RAW_PAYLOAD};
 
 /// Kill `child` with SIGKILL once `ready()` holds or `max` has passed.
 fn kill_when(mut child: Child, max: Duration, ready: impl Fn() -> bool) {
@@ -34,7 +24,7 @@ fn kill_when(mut child: Child, max: Duration, ready: impl Fn() -> bool) {
 
 fn record_small(dir: &Path) {
     run_ok(
-        space()
+        space_child()
             .args(["record", "--episodes", "3", "--threads", "2", "--out"])
             .arg(dir),
     );
@@ -46,7 +36,7 @@ fn a_killed_training_resumes_from_its_checkpoint_to_the_same_weights() {
     let d = dir.path();
     record_small(&d.join("rec"));
     let train = |out: &Path| {
-        let mut c = space();
+        let mut c = space_child();
         c.args([
             "train",
             "--epochs",
@@ -112,7 +102,7 @@ fn a_killed_recording_leaves_no_torn_dataset_and_reruns_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rec");
     for delay_ms in [300, 900, 2000] {
-        let child = space()
+        let child = space_child()
             .args(["record", "--episodes", "6", "--threads", "2", "--out"])
             .arg(&out)
             .spawn()
@@ -130,7 +120,7 @@ fn a_killed_recording_leaves_no_torn_dataset_and_reruns_cleanly() {
         }
     }
     run_ok(
-        space()
+        space_child()
             .args(["record", "--episodes", "6", "--threads", "2", "--out"])
             .arg(&out),
     );
@@ -145,21 +135,17 @@ fn a_killed_recording_leaves_no_torn_dataset_and_reruns_cleanly() {
 #[test]
 fn a_killed_reproduce_resumes_to_the_uninterrupted_numbers() {
     let dir = tempfile::tempdir().unwrap();
-    let args = [
-        "reproduce",
-        "--smoke",
-        "--only",
-        "raw",
-        "--only",
-        "payload",
-        "--threads",
-        "2",
-    ];
+    let args = REPRODUCE_RAW_PAYLOAD;
     let full = dir.path().join("full");
-    run_ok(space().args(args).arg("--out").arg(&full));
+    run_ok(space_child().args(args).arg("--out").arg(&full));
     let cut = dir.path().join("cut");
     for delay_ms in [400, 1200, 2500] {
-        let child = space().args(args).arg("--out").arg(&cut).spawn().unwrap();
+        let child = space_child()
+            .args(args)
+            .arg("--out")
+            .arg(&cut)
+            .spawn()
+            .unwrap();
         kill_when(child, Duration::from_millis(delay_ms), || false);
         // Every cached file that exists parses.
         for sub in ["cache/evals", "cache/data"] {
@@ -177,17 +163,10 @@ fn a_killed_reproduce_resumes_to_the_uninterrupted_numbers() {
             }
         }
     }
-    run_ok(space().args(args).arg("--out").arg(&cut));
-    let read = |p: &Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(p.join("results.json")).unwrap()).unwrap()
-    };
-    let (a, b) = (read(&full), read(&cut));
-    for (x, y) in a["experiments"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(b["experiments"].as_array().unwrap())
-    {
-        assert_eq!(x["numbers"], y["numbers"]);
-    }
+    run_ok(space_child().args(args).arg("--out").arg(&cut));
+    assert_same_experiments(
+        &json(&full.join("results.json")),
+        &json(&cut.join("results.json")),
+        &["numbers"],
+    );
 }

@@ -1,26 +1,13 @@
 //! `space demo` end to end: files written, JSON parsable, adapter wins, bad
 //! flags give a one-line error and a non-zero exit.
 
-use std::process::Command;
-
-fn space() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_space"))
-}
+mod common;
+use common::{run_json, space, stderr};
 
 #[test]
 fn demo_writes_results_and_the_adapter_reaches_the_goals() {
     let dir = tempfile::tempdir().unwrap();
-    let out = space()
-        .args(["demo", "--goals", "4", "--ticks", "20", "--json", "--out"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = run_json(&["demo", "--goals", "4", "--ticks", "20"], dir.path());
     let modes = v["modes"].as_array().unwrap();
     let by = |name: &str| {
         modes
@@ -44,7 +31,7 @@ fn demo_writes_results_and_the_adapter_reaches_the_goals() {
 fn bad_flags_fail_with_one_line() {
     let out = space().args(["demo", "--alpha=-1"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = stderr(&out);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("--alpha"), "{err}");
     let out = space().args(["demo", "--goals", "0"]).output().unwrap();
@@ -55,5 +42,5 @@ fn bad_flags_fail_with_one_line() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/space-rs-cannot-write-here"));
+    assert!(stderr(&out).contains("/proc/space-rs-cannot-write-here"));
 }

@@ -3,26 +3,9 @@
 //! one-line usage errors (exit code 2) of the new subcommands.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn space() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_space"))
-}
-
-fn ok(out: Output) -> Output {
-    assert!(
-        out.status.success(),
-        "status {:?}\nstdout: {}\nstderr: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
+mod common;
+use common::{assert_same_experiments, json, ok, space, stderr, REPRODUCE_RAW_PAYLOAD};
 
 fn record(dir: &Path, episodes: &str, extra: &[&str]) {
     ok(space()
@@ -194,7 +177,7 @@ fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = stderr(&out);
     assert!(err.contains("needs a command policy"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
@@ -298,7 +281,7 @@ fn nonsense_flags_are_one_line_usage_errors() {
     ];
     for args in cases {
         let out = space().args(&args).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = stderr(&out);
         assert!(
             out.status.code() == Some(2),
             "{args:?}: {:?} {err}",
@@ -317,16 +300,7 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
     let out = dir.path().join("r");
     let run = |extra: &[&str]| {
         ok(space()
-            .args([
-                "reproduce",
-                "--smoke",
-                "--only",
-                "raw",
-                "--only",
-                "payload",
-                "--threads",
-                "2",
-            ])
+            .args(REPRODUCE_RAW_PAYLOAD)
             .args(extra)
             .arg("--out")
             .arg(&out)
@@ -359,15 +333,7 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
     run(&[]);
     assert!(t1.elapsed() < first, "{:?} vs {first:?}", t1.elapsed());
     let again = json(&out.join("results.json"));
-    for (a, b) in r["experiments"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(again["experiments"].as_array().unwrap())
-    {
-        assert_eq!(a["numbers"], b["numbers"]);
-        assert_eq!(a["claims"], b["claims"]);
-    }
+    assert_same_experiments(&r, &again, &["numbers", "claims"]);
     // Shards of the experiments merge into the same report.
     let (s0, s1) = (dir.path().join("s0"), dir.path().join("s1"));
     for (i, d) in [&s0, &s1].iter().enumerate() {
@@ -387,13 +353,5 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
         .output()
         .unwrap());
     let m = json(&dir.path().join("m/results.json"));
-    for (a, b) in r["experiments"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(m["experiments"].as_array().unwrap())
-    {
-        assert_eq!(a["id"], b["id"]);
-        assert_eq!(a["numbers"], b["numbers"]);
-    }
+    assert_same_experiments(&r, &m, &["id", "numbers"]);
 }

@@ -1,34 +1,16 @@
 //! `space calibrate` and `space replay` end to end on the simulated arms,
 //! and their one-line usage errors (exit code 2).
 
-use std::process::Command;
-
-fn space() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_space"))
-}
+mod common;
+use common::{ok, run_json, space, stderr};
 
 #[test]
 fn calibrate_writes_an_adapter_that_inverts_the_under_reach() {
     let dir = tempfile::tempdir().unwrap();
-    let out = space()
-        .args([
-            "calibrate",
-            "--plant",
-            "nominal",
-            "--trajectories",
-            "4",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let v = run_json(
+        &["calibrate", "--plant", "nominal", "--trajectories", "4"],
+        dir.path(),
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["pairs"], 200);
     // The DROID-controlled FR3 achieves well under half of each command:
     // the fitted W0 amplifies (diagonal > 1.5) on every linear axis.
@@ -43,8 +25,8 @@ fn calibrate_writes_an_adapter_that_inverts_the_under_reach() {
 #[test]
 fn replay_ur5_on_fr3_adapter_beats_commands() {
     let dir = tempfile::tempdir().unwrap();
-    let out = space()
-        .args([
+    let v = run_json(
+        &[
             "replay",
             "--plant",
             "nominal",
@@ -52,35 +34,21 @@ fn replay_ur5_on_fr3_adapter_beats_commands() {
             "ur5:ur5-unit-1",
             "--episodes",
             "2",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        dir.path(),
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let cmd = v["mean_commands_mm"].as_f64().unwrap();
     let ada = v["mean_deltas_adapter_mm"].as_f64().unwrap();
     assert!(cmd > 1.5 * ada, "commands {cmd} mm vs adapter {ada} mm");
     assert!(dir.path().join("recorded.mcap").exists());
     // The recorded file replays again from --dataset.
-    let out = space()
+    ok(space()
         .args(["replay", "--plant", "nominal", "--json", "--dataset"])
         .arg(dir.path().join("recorded.mcap"))
         .arg("--out")
         .arg(dir.path().join("again"))
         .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+        .unwrap());
 }
 
 #[test]
@@ -97,7 +65,7 @@ fn contradictory_flags_are_usage_errors() {
     ] {
         let out = space().args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = stderr(&out);
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
     }
     let out = space()
@@ -105,5 +73,8 @@ fn contradictory_flags_are_usage_errors() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/x.mcap"));
+    let err = stderr(&out);
+    assert!(err.contains("/nonexistent/x.mcap"), "{err}");
+    // The error chain names the I/O cause once (no variant repeats its source).
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
 }

@@ -2,12 +2,10 @@
 //! usage error with exit code 2 that names the flag, before any work starts
 //! (no model, dataset or robot is needed to be told).
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn space() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_space"))
-}
+mod common;
+use common::{space, stderr};
 
 /// (arguments, a piece of the message that must appear).
 const CASES: &[(&str, &str)] = &[
@@ -106,7 +104,7 @@ fn every_nonsense_value_is_a_one_line_usage_error_naming_the_flag() {
             .output()
             .unwrap();
         let took = start.elapsed();
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = stderr(&out);
         let lines = err.trim().lines().count();
         // Nothing was written to the working folder: no run started.
         let left = std::fs::read_dir(dir.path()).unwrap().count();
