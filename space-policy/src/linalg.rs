@@ -257,56 +257,43 @@ mod tests {
             .collect()
     }
 
+    /// `m × n` row-major `v` transposed.
+    fn transpose(v: &[f32], m: usize, n: usize) -> Vec<f32> {
+        let mut t = vec![0.0; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                t[j * m + i] = v[i * n + j];
+            }
+        }
+        t
+    }
+
     #[test]
-    fn gemm_variants_agree_with_naive() {
+    fn matmul_agrees_with_naive_for_every_layout() {
         let (m, k, n) = (5, 7, 3);
         let a = data(m * k, 1);
         let b = data(n * k, 2);
         let want = naive_abt(m, k, n, &a, &b);
-        let mut c = vec![0.0; m * n];
-        matmul(
-            m,
-            k,
-            n,
-            Mat::rows(&a, k),
-            Mat::transposed(&b, k),
-            &mut c,
-            false,
-        );
-        for (x, y) in c.iter().zip(&want) {
-            assert!((x - y).abs() < 1e-5);
-        }
-        // A · B with B = transpose of b (k×n)
-        let mut bt = vec![0.0; k * n];
-        for j in 0..n {
-            for l in 0..k {
-                bt[l * n + j] = b[j * k + l];
+        let (at, bt) = (transpose(&a, m, k), transpose(&b, n, k));
+        // C starts at 1: overwritten, or added to (`acc`).
+        let run = |lhs: Mat<'_>, rhs: Mat<'_>, acc: bool| {
+            let mut c = vec![1.0; m * n];
+            matmul(m, k, n, lhs, rhs, &mut c, acc);
+            c.iter()
+                .map(|v| v - f32::from(u8::from(acc)))
+                .collect::<Vec<_>>()
+        };
+        for (what, got) in [
+            ("A Bᵀ", run(Mat::rows(&a, k), Mat::transposed(&b, k), false)),
+            ("C + A B", run(Mat::rows(&a, k), Mat::rows(&bt, n), true)),
+            (
+                "Aᵀ B",
+                run(Mat::transposed(&at, m), Mat::rows(&bt, n), false),
+            ),
+        ] {
+            for (x, y) in got.iter().zip(&want) {
+                assert!((x - y).abs() < 1e-5, "{what}: {x} vs {y}");
             }
-        }
-        let mut c2 = vec![1.0; m * n];
-        matmul(m, k, n, Mat::rows(&a, k), Mat::rows(&bt, n), &mut c2, true);
-        for (x, y) in c2.iter().zip(&want) {
-            assert!((x - 1.0 - y).abs() < 1e-5);
-        }
-        // Aᵀ B with A stored k×m
-        let mut at = vec![0.0; k * m];
-        for i in 0..m {
-            for l in 0..k {
-                at[l * m + i] = a[i * k + l];
-            }
-        }
-        let mut c3 = vec![0.0; m * n];
-        matmul(
-            m,
-            k,
-            n,
-            Mat::transposed(&at, m),
-            Mat::rows(&bt, n),
-            &mut c3,
-            false,
-        );
-        for (x, y) in c3.iter().zip(&want) {
-            assert!((x - y).abs() < 1e-5);
         }
     }
 
@@ -314,18 +301,9 @@ mod tests {
     #[should_panic]
     fn matmul_refuses_short_operands() {
         let (m, k, n) = (3, 4, 5);
-        let a = vec![0.0; m * k];
-        let b = vec![0.0; n * k - 1];
-        let mut c = vec![0.0; m * n];
-        matmul(
-            m,
-            k,
-            n,
-            Mat::rows(&a, k),
-            Mat::transposed(&b, k),
-            &mut c,
-            false,
-        );
+        let (a, b) = (vec![0.0; m * k], vec![0.0; n * k - 1]);
+        let lhs = Mat::rows(&a, k);
+        matmul(m, k, n, lhs, Mat::transposed(&b, k), &mut [0.0; 15], false);
     }
 
     /// The AVX2/FMA build of the fused body gives the same bits as the
