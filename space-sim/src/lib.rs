@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod any;
 pub mod arm;
 pub mod controller;
 pub mod diffik_qp;
@@ -13,6 +14,7 @@ pub mod robots;
 pub mod tasks;
 pub mod unit;
 
+pub use any::{AnyArm, AnyArmObs, AnyTaskEnv, RobotKind};
 pub use error::{Error, Result};
 pub use faults::FaultPlan;
 pub use model::{ChainSpec, GripperInertia, NominalModel, RobotModel};
