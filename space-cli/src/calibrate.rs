@@ -1,21 +1,22 @@
 //! `space calibrate`: run the calibration motion on a simulated robot and
 //! save the fitted Action Adapter.
 
-use crate::sim::{with_arm, RobotArgs};
+use crate::output::{spinner, write_results};
+use crate::sim::RobotArgs;
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use serde::Serialize;
 use space_core::calib::{run_calibration, CalibParams, CalibPattern};
 use space_core::{ActionAdapter, AdapterParams};
+use space_sim::AnyArm;
 use std::path::PathBuf;
 use std::time::Instant;
 
 /// Options of `space calibrate`.
 #[derive(Debug, Args, Serialize)]
-pub(crate) struct CalibrateArgs {
+pub struct CalibrateArgs {
     #[command(flatten)]
     robot: RobotArgs,
     /// Calibration motion: random (the paper's), circle or square.
@@ -50,17 +51,8 @@ struct CalibrateResults<'a> {
     wall_s: f64,
 }
 
-pub(crate) fn spinner(len: u64, what: &str) -> ProgressBar {
-    let pb = ProgressBar::new(len);
-    pb.set_style(
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    pb.set_message(what.to_string());
-    pb
-}
-
-pub(crate) fn run(args: &CalibrateArgs) -> Result<()> {
+/// Run `space calibrate`.
+pub fn run(args: &CalibrateArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
     let pattern = match args.pattern.as_str() {
         "random" => CalibPattern::Random,
@@ -83,14 +75,13 @@ pub(crate) fn run(args: &CalibrateArgs) -> Result<()> {
     let t0 = Instant::now();
     let pb = spinner(args.trajectories as u64, "calibrating");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-    let data = with_arm!(robot, &spec, |arm, home| {
-        run_calibration(&mut arm, &params, 0.0, &mut rng, |arm, m| {
-            pb.set_position(m as u64);
-            arm.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                reason: e.to_string(),
-            })
-        })?
-    });
+    let mut arm = AnyArm::new(robot.into(), &spec)?;
+    let data = run_calibration(&mut arm, &params, 0.0, &mut rng, |arm, m| {
+        pb.set_position(m as u64);
+        arm.reset_home().map_err(|e| space_core::Error::ArmFault {
+            reason: e.to_string(),
+        })
+    })?;
     pb.finish_and_clear();
     let (adapter, fit) = ActionAdapter::calibrate(data.pairs(), AdapterParams::default().check()?)
         .context("the calibration fit failed")?;
@@ -107,13 +98,7 @@ pub(crate) fn run(args: &CalibrateArgs) -> Result<()> {
         b0: (*adapter.b0()).into(),
         wall_s: t0.elapsed().as_secs_f64(),
     };
-    let json = serde_json::to_string_pretty(&results)?;
-    let path = args.out.join("results.json");
-    space_core::util::write_atomic(&path, json.as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    if args.json {
-        println!("{json}");
-    } else {
+    if write_results(&args.out, &results, args.json)?.is_some() {
         let d = adapter.w0().diagonal();
         println!(
             "Calibrated {} ({}) on {} pairs in {:.1} s.",

@@ -1,5 +1,6 @@
 //! `space demo`: calibration → fit → executors on the scripted linear arm.
 
+use crate::output::write_results;
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -15,7 +16,7 @@ use std::path::PathBuf;
 
 /// Options of `space demo`.
 #[derive(Debug, Args)]
-pub(crate) struct DemoArgs {
+pub struct DemoArgs {
     /// Seed for the plant's coupling, the calibration motion and the goals.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -72,7 +73,8 @@ fn plant(seed: u64, alpha: f64, sag_mm: f64) -> (Mat6, Vec6) {
     (a, Vec6::new(0.0, 0.0, -sag_mm * 1e-3, 0.0, 0.0, 0.0))
 }
 
-pub(crate) fn run(args: &DemoArgs) -> Result<()> {
+/// Run `space demo`.
+pub fn run(args: &DemoArgs) -> Result<()> {
     if !(args.alpha > 0.0 && args.alpha <= 2.0) {
         usage!("--alpha must be in (0, 2], got {}", args.alpha);
     }
@@ -117,79 +119,26 @@ pub(crate) fn run(args: &DemoArgs) -> Result<()> {
         .collect();
     let mut writer = DatasetWriter::create(args.out.join("rollouts.mcap"))?;
     let mut modes = Vec::new();
-    let mut episode_id = 0;
-    for mode in [
+    for (k, mode) in [
         ExecMode::Command,
         ExecMode::Raw,
         ExecMode::Accumulate,
         ExecMode::Adapter,
-    ] {
-        let mut errs = Vec::new();
-        let mut rot_errs = Vec::new();
-        let mut exec = Executor::new(
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let adapter = (mode == ExecMode::Adapter).then(|| adapter.clone());
+        let first_id = (k * goals.len()) as u64;
+        modes.push(run_mode(
+            args,
+            &mut arm,
             mode,
-            ExecParams::default(),
-            16,
-            (mode == ExecMode::Adapter).then(|| adapter.clone()),
-        )?;
-        for g in &goals {
-            arm.set_pose(LinearArm::home());
-            exec.reset();
-            let start = arm.tcp_to_base();
-            let goal: Pose = start.apply_delta(g);
-            let mut policy = GoalPolicy {
-                goal,
-                max_step: [0.008, 0.02],
-                horizon: 16,
-                target: mode.required_target(),
-            };
-            let mut steps = Vec::with_capacity(args.ticks);
-            let mut t_ns = 0;
-            let mut pose = start;
-            for _ in 0..args.ticks {
-                let r = exec.tick(&mut arm, &mut policy)?;
-                steps.push(Step {
-                    timestamp_ns: t_ns,
-                    tcp_to_base: pose,
-                    gripper_width: r.arm.gripper_width,
-                    gripper_target: r.gripper,
-                    command: Some(r.arm.executed),
-                    joint_positions: Vec::new(),
-                    task_obs: goal.position.iter().copied().collect(),
-                });
-                t_ns = r.arm.timestamp_ns;
-                pose = r.arm.tcp_to_base;
-            }
-            let err = (pose.position - goal.position).norm();
-            errs.push(err);
-            rot_errs.push(pose.rotation.angle_to(&goal.rotation));
-            let meta = EpisodeMeta {
-                episode_id,
-                robot: "linear_arm".into(),
-                hardware_unit: format!("alpha-{}-sag-{}mm", args.alpha, args.sag_mm),
-                controller: ControllerInfo {
-                    name: "linear".into(),
-                    ..Default::default()
-                },
-                control_rate_hz: arm.control_rate_hz(),
-                task: "reach".into(),
-                instruction: format!("reach the goal with the {mode:?} executor"),
-                seed: args.seed,
-                task_obs_names: vec!["goal_x".into(), "goal_y".into(), "goal_z".into()],
-                success: Some(err < 5e-3),
-                ..Default::default()
-            };
-            writer.write_episode(&Episode::new(meta, steps))?;
-            episode_id += 1;
-        }
-        let n = errs.len() as f64;
-        modes.push(ModeResult {
-            mode,
-            mean_pos_err_mm: errs.iter().sum::<f64>() / n * 1e3,
-            max_pos_err_mm: errs.iter().cloned().fold(0.0, f64::max) * 1e3,
-            mean_rot_err_deg: rot_errs.iter().sum::<f64>() / n * 180.0 / std::f64::consts::PI,
-            success_rate: errs.iter().filter(|e| **e < 5e-3).count() as f64 / n,
-        });
+            adapter,
+            &goals,
+            first_id,
+            &mut writer,
+        )?);
     }
     writer.finish()?;
 
@@ -206,43 +155,117 @@ pub(crate) fn run(args: &DemoArgs) -> Result<()> {
         b0: (*adapter.b0()).into(),
         modes,
     };
-    let json = serde_json::to_string_pretty(&results)?;
-    space_core::util::write_atomic(&args.out.join("results.json"), json.as_bytes())
-        .with_context(|| format!("cannot write {}", args.out.join("results.json").display()))?;
-    if args.json {
-        println!("{json}");
-    } else {
-        println!(
-            "Linear arm: achieves {:.0} % of each command, sags {} mm per tick; calibrated on {} pairs (fit RMSE {:.2e} m).",
-            args.alpha * 100.0,
-            args.sag_mm,
-            fit.pairs,
-            fit.rmse.max()
-        );
-        println!(
-            "{} goals up to 8 cm / 0.2 rad away, {} ticks each; success = {}.\n",
-            args.goals, args.ticks, results.success_rule
-        );
-        println!(
-            "| executor   | mean pos err (mm) | max pos err (mm) | mean rot err (deg) | success |"
-        );
-        println!(
-            "|------------|-------------------|------------------|--------------------|---------|"
-        );
-        for m in &results.modes {
-            println!(
-                "| {:<10} | {:>17.2} | {:>16.2} | {:>18.2} | {:>6.0} % |",
-                format!("{:?}", m.mode).to_lowercase(),
-                m.mean_pos_err_mm,
-                m.max_pos_err_mm,
-                m.mean_rot_err_deg,
-                m.success_rate * 100.0
-            );
-        }
-        println!(
-            "\nWrote {}/{{rollouts.mcap, adapter.json, results.json}}",
-            args.out.display()
-        );
+    if write_results(&args.out, &results, args.json)?.is_some() {
+        print_summary(args, &results, fit.rmse.max());
     }
     Ok(())
+}
+
+/// The executors' goals: each starts at home, `args.ticks` ticks towards
+/// one goal, recorded to `writer` as episodes `first_id`, `first_id + 1`, ….
+fn run_mode(
+    args: &DemoArgs,
+    arm: &mut LinearArm,
+    mode: ExecMode,
+    adapter: Option<ActionAdapter>,
+    goals: &[CartesianDelta],
+    first_id: u64,
+    writer: &mut DatasetWriter,
+) -> Result<ModeResult> {
+    let mut errs = Vec::new();
+    let mut rot_errs = Vec::new();
+    let mut exec = Executor::new(mode, ExecParams::default(), 16, adapter)?;
+    for (k, g) in goals.iter().enumerate() {
+        arm.set_pose(LinearArm::home());
+        exec.reset();
+        let start = arm.tcp_to_base();
+        let goal: Pose = start.apply_delta(g);
+        let mut policy = GoalPolicy {
+            goal,
+            max_step: [0.008, 0.02],
+            horizon: 16,
+            target: mode.required_target(),
+        };
+        let mut steps = Vec::with_capacity(args.ticks);
+        let mut t_ns = 0;
+        let mut pose = start;
+        for _ in 0..args.ticks {
+            let r = exec.tick(arm, &mut policy)?;
+            steps.push(Step {
+                timestamp_ns: t_ns,
+                tcp_to_base: pose,
+                gripper_width: r.arm.gripper_width,
+                gripper_target: r.gripper,
+                command: Some(r.arm.executed),
+                joint_positions: Vec::new(),
+                task_obs: goal.position.iter().copied().collect(),
+            });
+            t_ns = r.arm.timestamp_ns;
+            pose = r.arm.tcp_to_base;
+        }
+        let err = (pose.position - goal.position).norm();
+        errs.push(err);
+        rot_errs.push(pose.rotation.angle_to(&goal.rotation));
+        let meta = EpisodeMeta {
+            episode_id: first_id + k as u64,
+            robot: "linear_arm".into(),
+            hardware_unit: format!("alpha-{}-sag-{}mm", args.alpha, args.sag_mm),
+            controller: ControllerInfo {
+                name: "linear".into(),
+                ..Default::default()
+            },
+            control_rate_hz: arm.control_rate_hz(),
+            task: "reach".into(),
+            instruction: format!("reach the goal with the {mode:?} executor"),
+            seed: args.seed,
+            task_obs_names: vec!["goal_x".into(), "goal_y".into(), "goal_z".into()],
+            success: Some(err < 5e-3),
+            ..Default::default()
+        };
+        writer.write_episode(&Episode::new(meta, steps))?;
+    }
+    let n = errs.len() as f64;
+    Ok(ModeResult {
+        mode,
+        mean_pos_err_mm: errs.iter().sum::<f64>() / n * 1e3,
+        max_pos_err_mm: errs.iter().cloned().fold(0.0, f64::max) * 1e3,
+        mean_rot_err_deg: rot_errs.iter().sum::<f64>() / n * 180.0 / std::f64::consts::PI,
+        success_rate: errs.iter().filter(|e| **e < 5e-3).count() as f64 / n,
+    })
+}
+
+/// The human-readable summary: the plant, the goals, one table row per
+/// executor.
+fn print_summary(args: &DemoArgs, results: &DemoResults, fit_rmse: f64) {
+    println!(
+        "Linear arm: achieves {:.0} % of each command, sags {} mm per tick; calibrated on {} pairs (fit RMSE {:.2e} m).",
+        args.alpha * 100.0,
+        args.sag_mm,
+        results.calibration_pairs,
+        fit_rmse
+    );
+    println!(
+        "{} goals up to 8 cm / 0.2 rad away, {} ticks each; success = {}.\n",
+        args.goals, args.ticks, results.success_rule
+    );
+    println!(
+        "| executor   | mean pos err (mm) | max pos err (mm) | mean rot err (deg) | success |"
+    );
+    println!(
+        "|------------|-------------------|------------------|--------------------|---------|"
+    );
+    for m in &results.modes {
+        println!(
+            "| {:<10} | {:>17.2} | {:>16.2} | {:>18.2} | {:>6.0} % |",
+            format!("{:?}", m.mode).to_lowercase(),
+            m.mean_pos_err_mm,
+            m.max_pos_err_mm,
+            m.mean_rot_err_deg,
+            m.success_rate * 100.0
+        );
+    }
+    println!(
+        "\nWrote {}/{{rollouts.mcap, adapter.json, results.json}}",
+        args.out.display()
+    );
 }

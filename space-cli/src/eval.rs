@@ -2,8 +2,8 @@
 //! of the executors; success rate with its 95 % interval, completion time,
 //! per-rollout outcomes.
 
-use crate::calibrate::spinner;
-use crate::exp::{self, EvalOutcome, EvalSetting, ExecutorKind, Shard, SimPolicy};
+use crate::engine::{self, EvalOutcome, EvalSetting, ExecutorKind, Shard, SimPolicy};
+use crate::output::spinner;
 use crate::sim::RobotArgs;
 use crate::usage;
 use anyhow::{Context, Result};
@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 /// Options of `space eval`.
 #[derive(Debug, Args, Serialize)]
-pub(crate) struct EvalArgs {
+pub struct EvalArgs {
     /// Checkpoint folder written by `space train`.
     #[arg(long, default_value = "out/train/model")]
     model: PathBuf,
@@ -267,7 +267,8 @@ pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
         .context("cannot start the worker threads")
 }
 
-pub(crate) fn run(args: &EvalArgs) -> Result<()> {
+/// Run `space eval`.
+pub fn run(args: &EvalArgs) -> Result<()> {
     // Checks that need nothing but the flags come first: a bad flag is
     // reported before any checkpoint is read.
     let faults = parse_faults(&args.faults)?;
@@ -392,7 +393,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         usage!("--execute: {e}");
     }
     let setting = EvalSetting {
-        robot,
+        robot: robot.into(),
         arm,
         task: TaskConfig {
             object_mass: args.object_mass_kg,
@@ -415,7 +416,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
     let pool = thread_pool(args.threads)?;
     let n = shard.indices(args.rollouts).len() as u64;
     let pb = spinner(n, "evaluating");
-    let outcome = pool.install(|| exp::evaluate(&setting, &policy, shard, &|| pb.inc(1)))?;
+    let outcome = pool.install(|| engine::evaluate(&setting, &policy, shard, &|| pb.inc(1)))?;
     pb.finish_and_clear();
     let results = EvalResults {
         args: serde_json::to_value(args)?,

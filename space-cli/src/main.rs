@@ -1,50 +1,17 @@
 //! `space`: record, calibrate, train, evaluate and reproduce SPACE experiments.
 //!
-//! The subcommands are thin wrappers over the libraries: `record`
+//! This file parses the command line (clap, `--config` files, one-line
+//! usage errors with exit code 2) and dispatches to the subcommands' `run`
+//! functions in the `space_cli` library, where everything else is: `record`
 //! (`space_sim::tasks::record`), `calibrate` and `replay`
 //! (`space_sim::replay`), `train` (`space_policy::Trainer`), `eval`
-//! (`space_sim::tasks::rollout` through `space_core::exec::Executor`),
-//! `reproduce` (every experiment of the paper, cached and resumable) and
-//! `merge` (sharded runs); `demo` shows the executors on `space-core`'s
-//! scripted linear arm.
+//! (`space_cli::engine`), `reproduce` (`space_cli::experiments`, cached and
+//! resumable) and `merge` (sharded runs); `demo` shows the executors on
+//! `space-core`'s scripted linear arm.
 
 use clap::{Parser, Subcommand};
+use space_cli::{calibrate, demo, eval, merge, record, replay, reproduce, train, UsageError};
 use std::process::ExitCode;
-
-mod calibrate;
-mod config;
-mod demo;
-mod eval;
-mod exp;
-mod merge;
-mod plot;
-mod record;
-mod replay;
-mod report;
-mod reproduce;
-mod sim;
-mod train;
-
-/// A bad command line (contradictory or out-of-range flags): exit code 2,
-/// like clap's own usage errors.
-#[derive(Debug)]
-pub(crate) struct UsageError(pub(crate) String);
-
-impl std::fmt::Display for UsageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for UsageError {}
-
-/// Return a [`UsageError`] from the current function.
-macro_rules! usage {
-    ($($t:tt)*) => {
-        return Err(anyhow::Error::new($crate::UsageError(format!($($t)*))))
-    };
-}
-pub(crate) use usage;
 
 /// SPACE: State Prediction and Adaptive Command Execution.
 #[derive(Debug, Parser)]
@@ -61,28 +28,20 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Calibrate an adapter on a compliant linear arm and compare the executors.
-    #[command(args_override_self = true)]
     Demo(demo::DemoArgs),
     /// Record scripted-expert demonstrations of a task to MCAP.
-    #[command(args_override_self = true)]
     Record(record::RecordArgs),
     /// Calibrate the Action Adapter on a simulated robot; saves adapter.json.
-    #[command(args_override_self = true)]
     Calibrate(calibrate::CalibrateArgs),
     /// Replay tracking test: recorded commands vs state deltas through the adapter.
-    #[command(args_override_self = true)]
     Replay(replay::ReplayArgs),
     /// Train a behaviour-cloning policy from MCAP datasets.
-    #[command(args_override_self = true)]
     Train(train::TrainArgs),
     /// Evaluate a trained policy on a simulated robot with an executor.
-    #[command(args_override_self = true)]
     Eval(eval::EvalArgs),
     /// Run every experiment of the paper in simulation; writes report.md.
-    #[command(args_override_self = true)]
     Reproduce(reproduce::ReproduceArgs),
     /// Combine the output folders of sharded record / eval / reproduce runs.
-    #[command(args_override_self = true)]
     Merge(merge::MergeArgs),
 }
 
@@ -99,7 +58,9 @@ fn parse(args: Vec<std::ffi::OsString>) -> Result<Cli, ExitCode> {
         .collect();
     for name in names {
         cmd = cmd.mut_subcommand(name, |s| {
-            s.mut_args(|a| {
+            // A flag given twice (say, in --config and on the command line)
+            // takes the last value.
+            s.args_override_self(true).mut_args(|a| {
                 if a.get_action().takes_values() {
                     a.allow_negative_numbers(true)
                 } else {
@@ -135,7 +96,7 @@ fn parse(args: Vec<std::ffi::OsString>) -> Result<Cli, ExitCode> {
 }
 
 fn main() -> ExitCode {
-    let args = match config::expand(std::env::args_os().collect()) {
+    let args = match space_cli::expand_config(std::env::args_os().collect()) {
         Ok(a) => a,
         Err(e) => {
             eprintln!("error: {e:#}");

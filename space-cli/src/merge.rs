@@ -1,9 +1,9 @@
 //! `space merge`: combine the output folders of sharded `record`, `eval` or
 //! `reproduce` runs (`--shard i/n`) into one.
 
+use crate::engine::{merge_outcomes, Shard};
 use crate::eval::{EvalResults, EvalSummary};
-use crate::exp::{merge_outcomes, Shard};
-use crate::reproduce::{ReproduceResults, EXPERIMENTS};
+use crate::results::{Experiment, ReproduceResults};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 /// Options of `space merge`.
 #[derive(Debug, Args, Serialize)]
-pub(crate) struct MergeArgs {
+pub struct MergeArgs {
     /// The shards' output folders (all from `record`, all from `eval`, or all from `reproduce`).
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
@@ -62,7 +62,8 @@ fn read<T: serde::de::DeserializeOwned>(dir: &Path) -> Result<T> {
     serde_json::from_str(&text).with_context(|| format!("cannot parse {}", p.display()))
 }
 
-pub(crate) fn run(args: &MergeArgs) -> Result<()> {
+/// Run `space merge`.
+pub fn run(args: &MergeArgs) -> Result<()> {
     let kinds = args
         .inputs
         .iter()
@@ -137,10 +138,7 @@ pub(crate) fn run(args: &MergeArgs) -> Result<()> {
                 }
                 wall = wall.max(p.wall_s);
                 for e in &p.experiments {
-                    if experiments
-                        .iter()
-                        .any(|x: &crate::reproduce::Experiment| x.id == e.id)
-                    {
+                    if experiments.iter().any(|x: &Experiment| x.id == e.id) {
                         anyhow::bail!("experiment {} appears in two shards", e.id);
                     }
                     for plot in &e.plots {
@@ -154,7 +152,7 @@ pub(crate) fn run(args: &MergeArgs) -> Result<()> {
                     experiments.push(e.clone());
                 }
             }
-            experiments.sort_by_key(|e| EXPERIMENTS.iter().position(|x| *x == e.id));
+            experiments.sort_by_key(|e| crate::experiments::ids().position(|x| x == e.id));
             let first = &parts[0];
             let results = ReproduceResults {
                 preset: first.preset.clone(),

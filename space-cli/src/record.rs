@@ -2,7 +2,8 @@
 //! robot (any unit, controller, rate, Kp scale), on a seeded fleet of units,
 //! or with the hand-held gripper, written to MCAP.
 
-use crate::exp::Shard;
+use crate::engine::Shard;
+use crate::output::write_results;
 use crate::sim::RobotArgs;
 use crate::usage;
 use anyhow::{Context, Result};
@@ -17,7 +18,7 @@ use std::time::Duration;
 
 /// Options of `space record`.
 #[derive(Debug, Args, Serialize)]
-pub(crate) struct RecordArgs {
+pub struct RecordArgs {
     /// Task: pnp-box, stack, sweep, marker-to-cup, marker-from-cup, pnp-bowl.
     #[arg(long, default_value = "pnp-box")]
     task: String,
@@ -85,7 +86,8 @@ pub(crate) fn dataset_path(p: &Path) -> PathBuf {
     }
 }
 
-pub(crate) fn run(args: &RecordArgs) -> Result<()> {
+/// Run `space record`.
+pub fn run(args: &RecordArgs) -> Result<()> {
     let kind = match TaskKind::parse(&args.task) {
         Ok(k) => k,
         Err(e) => usage!("--task: {e}"),
@@ -235,13 +237,7 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
         success_rate: stats.success_rate(),
         median_completion_s: stats.median_completion_s(),
     };
-    let json = serde_json::to_string_pretty(&results)?;
-    let path = args.out.join("results.json");
-    space_core::util::write_atomic(&path, json.as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    if args.json {
-        println!("{json}");
-    } else {
+    if let Some(path) = write_results(&args.out, &results, args.json)? {
         println!(
             "Recorded {} episodes ({} steps) of {kind}: expert success {}/{} attempts, median completion {}, {:.1} s wall.",
             stats.kept,

@@ -2,24 +2,22 @@
 //! one robot/unit, then replay them on another by their commands and by their
 //! state deltas through a freshly calibrated adapter.
 
-use crate::calibrate::spinner;
-use crate::sim::{with_arm, Robot, RobotArgs};
+use crate::output::{spinner, write_results};
+use crate::sim::{Robot, RobotArgs};
+use crate::teleop::{record_teleop_episodes, replay_on, EpisodeResult};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use rand::SeedableRng;
 use serde::Serialize;
 use space_core::calib::CalibParams;
-use space_core::dataset::{read_episodes, write_episodes, Episode, EpisodeMeta};
-use space_core::AdapterParams;
-use space_sim::replay::{self, ReplayError, TeleopParams};
-use space_sim::robots::ArmSpec;
+use space_core::dataset::{read_episodes, write_episodes, Episode};
 use space_sim::HardwareUnit;
 use std::path::PathBuf;
 
 /// Options of `space replay`.
 #[derive(Debug, Args, Serialize)]
-pub(crate) struct ReplayArgs {
+pub struct ReplayArgs {
     /// The deployed robot (replays run here).
     #[command(flatten)]
     robot: RobotArgs,
@@ -44,14 +42,6 @@ pub(crate) struct ReplayArgs {
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
-}
-
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub(crate) struct EpisodeResult {
-    pub(crate) episode_id: u64,
-    pub(crate) steps: usize,
-    pub(crate) commands: ReplayError,
-    pub(crate) deltas_adapter: ReplayError,
 }
 
 #[derive(Debug, Serialize)]
@@ -83,87 +73,8 @@ fn parse_from(from: &str) -> Result<(Robot, HardwareUnit)> {
     Ok((robot, unit))
 }
 
-/// Record `n` teleoperated waypoint episodes on `robot` / `unit`.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn record_teleop_episodes(
-    robot: Robot,
-    unit: &HardwareUnit,
-    plant: space_sim::robots::PlantKind,
-    n: usize,
-    waypoints: usize,
-    seed: u64,
-    rng: &mut rand_chacha::ChaCha8Rng,
-    progress: &dyn Fn(),
-) -> Result<Vec<Episode>> {
-    let src_spec = ArmSpec {
-        unit: Some(unit.clone()),
-        seed: seed.wrapping_add(1),
-        plant,
-        ..Default::default()
-    };
-    let mut eps = Vec::new();
-    with_arm!(robot, &src_spec, |arm, home| {
-        for i in 0..n {
-            arm.reset(&home)?;
-            let wps = replay::random_waypoints(waypoints, 0.1, rng);
-            let meta = EpisodeMeta {
-                episode_id: i as u64,
-                robot: format!("{robot:?}").to_lowercase(),
-                hardware_unit: unit.name.clone(),
-                controller: space_sim::controller::Controller::info(arm.controller()),
-                task: "teleop-waypoints".into(),
-                seed,
-                ..Default::default()
-            };
-            eps.push(replay::record_teleop(
-                &mut arm,
-                &wps,
-                &TeleopParams::default(),
-                meta,
-            )?);
-            progress();
-        }
-    });
-    Ok(eps)
-}
-
-/// Calibrate `robot` (`spec`) with `calib`, then replay every episode by its
-/// commands and by its state deltas through the adapter.
-pub(crate) fn replay_on(
-    robot: Robot,
-    spec: &ArmSpec,
-    episodes: &[Episode],
-    calib: &CalibParams,
-    rng: &mut rand_chacha::ChaCha8Rng,
-    progress: &dyn Fn(),
-) -> Result<(Vec<EpisodeResult>, space_core::ActionAdapter)> {
-    Ok(with_arm!(robot, spec, |arm, home| {
-        let (mut adapter, _) =
-            replay::calibrate(&mut arm, calib, &AdapterParams::default(), rng, |a, _| {
-                a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                    reason: e.to_string(),
-                })
-            })?;
-        progress();
-        let mut out = Vec::new();
-        for ep in episodes {
-            arm.reset(&home)?;
-            let commands = replay::replay_commands(&mut arm, ep)?;
-            arm.reset(&home)?;
-            let deltas_adapter = replay::replay_deltas(&mut arm, ep, &mut adapter)?;
-            out.push(EpisodeResult {
-                episode_id: ep.meta.episode_id,
-                steps: ep.steps.len(),
-                commands,
-                deltas_adapter,
-            });
-            progress();
-        }
-        (out, adapter)
-    }))
-}
-
-pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
+/// Run `space replay`.
+pub fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
     if args.dataset.is_none() && args.episodes == 0 {
         usage!("--episodes must be at least 1");
@@ -181,7 +92,7 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
             let (src_robot, src_unit) = from;
             let pb = spinner(args.episodes as u64, "recording");
             let eps = record_teleop_episodes(
-                src_robot,
+                src_robot.into(),
                 &src_unit,
                 spec.plant,
                 args.episodes,
@@ -200,7 +111,7 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
     }
     let pb = spinner(episodes.len() as u64 + 1, "replaying");
     let (results, adapter) = replay_on(
-        robot,
+        robot.into(),
         &spec,
         &episodes,
         &CalibParams::default(),
@@ -220,13 +131,7 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
             / n,
         episodes: results,
     };
-    let json = serde_json::to_string_pretty(&report)?;
-    let path = args.out.join("results.json");
-    space_core::util::write_atomic(&path, json.as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    if args.json {
-        println!("{json}");
-    } else {
+    if write_results(&args.out, &report, args.json)?.is_some() {
         println!(
             "Replay of {} episode(s) from {} on {} ({}):",
             report.episodes.len(),

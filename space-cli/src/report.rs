@@ -1,12 +1,12 @@
-//! `report.md` from the results of `reproduce`.
+//! `report.md` from the results of `reproduce` ([`crate::results`] only).
 
-use crate::reproduce::ReproduceResults;
+use crate::results::ReproduceResults;
 use std::fmt::Write;
 
 /// The report: a summary of the verdicts, then one section per experiment
 /// with its protocol, its table (paper beside simulation), its claims with
 /// the rule each verdict follows, and its plots.
-pub(crate) fn markdown(r: &ReproduceResults) -> String {
+pub fn markdown(r: &ReproduceResults) -> String {
     let mut s = String::new();
     let claims: Vec<_> = r.experiments.iter().flat_map(|e| &e.claims).collect();
     let ok = claims.iter().filter(|c| c.reproduced).count();

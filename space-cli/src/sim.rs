@@ -1,5 +1,5 @@
-//! Robot / unit / controller flags shared by the simulator subcommands, and
-//! dispatch over the two arm types.
+//! Robot / unit / controller flags shared by the simulator subcommands.
+//! The library works with [`space_sim::RobotKind`]; [`Robot`] converts.
 
 use crate::usage;
 use anyhow::Result;
@@ -41,6 +41,15 @@ pub(crate) struct RobotArgs {
 pub(crate) enum Robot {
     Fr3,
     Ur5,
+}
+
+impl From<Robot> for space_sim::RobotKind {
+    fn from(r: Robot) -> Self {
+        match r {
+            Robot::Fr3 => Self::Fr3,
+            Robot::Ur5 => Self::Ur5,
+        }
+    }
 }
 
 impl RobotArgs {
@@ -118,23 +127,3 @@ impl RobotArgs {
         ))
     }
 }
-
-/// Run `$body` with `$arm` bound to the built arm (FR3 or UR5) and `$home`
-/// to its home joint vector.
-macro_rules! with_arm {
-    ($robot:expr, $spec:expr, |$arm:ident, $home:ident| $body:block) => {
-        match $robot {
-            $crate::sim::Robot::Fr3 => {
-                let mut $arm = space_sim::robots::fr3($spec)?;
-                let $home = nalgebra::SVector::<f64, 7>::from(space_sim::arm::FR3_HOME);
-                $body
-            }
-            $crate::sim::Robot::Ur5 => {
-                let mut $arm = space_sim::robots::ur5($spec)?;
-                let $home = nalgebra::SVector::<f64, 6>::from(space_sim::arm::UR5_HOME);
-                $body
-            }
-        }
-    };
-}
-pub(crate) use with_arm;

@@ -1,7 +1,7 @@
 //! `space train`: behaviour cloning from MCAP datasets (Δp or command
 //! targets, co-training several sources).
 
-use crate::calibrate::spinner;
+use crate::output::spinner;
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -13,7 +13,7 @@ use std::path::PathBuf;
 
 /// Options of `space train`.
 #[derive(Debug, Args, Serialize)]
-pub(crate) struct TrainArgs {
+pub struct TrainArgs {
     /// A training source: `PATH[:TARGET][:mask]` with PATH an MCAP file or a
     /// folder holding episodes.mcap, TARGET `delta` (default) or `command`,
     /// and `mask` to zero its absolute TCP pose (proprio masking). Repeat for
@@ -111,7 +111,8 @@ fn flag_error(msg: &str) -> String {
     out
 }
 
-pub(crate) fn run(args: &TrainArgs) -> Result<()> {
+/// Run `space train`.
+pub fn run(args: &TrainArgs) -> Result<()> {
     if args.epochs == 0 || args.batch == 0 || args.threads == 0 {
         usage!("--epochs, --batch and --threads must be at least 1");
     }

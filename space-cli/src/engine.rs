@@ -1,7 +1,9 @@
-//! The experiment engine shared by `eval` and `reproduce`: task environments
-//! on either arm, a trained policy reading task observations, calibration,
-//! the executors (including the gain-tuning baseline) and parallel, sharded
-//! evaluation.
+//! The evaluation engine shared by `eval` and `reproduce`: a trained policy
+//! reading task observations ([`SimPolicy`]), the executors
+//! ([`ExecutorKind`], including the gain-tuning baseline), one evaluation
+//! condition ([`EvalSetting`]) and its parallel, sharded, deterministic
+//! evaluation ([`evaluate`], [`merge_outcomes`]). Tasks run on either arm
+//! through [`space_sim::AnyTaskEnv`].
 
 use anyhow::{Context, Result};
 use rand::SeedableRng;
@@ -15,114 +17,61 @@ use space_core::{
 use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
 use space_sim::tasks::rollout::{rollout, RolloutOptions, RolloutOutcome};
-use space_sim::tasks::{Fr3TaskEnv, Layout, Task, TaskConfig, TaskEnv, TaskObs, Ur5TaskEnv};
-use space_sim::FaultPlan;
+use space_sim::tasks::{Task, TaskConfig, TaskObs};
+use space_sim::{AnyTaskEnv, FaultPlan, RobotKind};
 
-use crate::sim::Robot;
-
-/// A task on one of the two arms.
-pub(crate) enum SimEnv {
-    Fr3(Box<Fr3TaskEnv>),
-    Ur5(Box<Ur5TaskEnv>),
+/// A task on the robot `robot` for `spec` (always the rapier plant).
+fn task_env(robot: RobotKind, task: &Task, spec: &ArmSpec) -> Result<AnyTaskEnv> {
+    Ok(AnyTaskEnv::on(robot, task.clone(), spec)?)
 }
 
-/// Run `$body` with `$env` bound to the concrete task environment.
-macro_rules! on_env {
-    ($self:expr, |$env:ident| $body:expr) => {
-        match $self {
-            SimEnv::Fr3($env) => $body,
-            SimEnv::Ur5($env) => $body,
+/// The calibration motion from the arm's home pose (at evaluation layout 0,
+/// jittered by `seed`), and the adapter fit.
+fn calibrate(
+    env: &mut AnyTaskEnv,
+    calib: &CalibParams,
+    adapter: &AdapterParams,
+    seed: u64,
+) -> Result<(ActionAdapter, CalibrationData)> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    env.reset_eval(0, seed)?;
+    env.calibrate(calib, adapter, &mut rng)
+        .context("calibration failed")
+}
+
+/// Send each trajectory's recorded state deltas as raw commands from the
+/// home pose and return the mean position error (mm) against the recorded
+/// trajectory, relative to its start.
+fn raw_tracking_error_mm(env: &mut AnyTaskEnv, data: &CalibrationData) -> Result<f64> {
+    env.reset_eval(0, 0)?;
+    let arm = env.embodiment_mut();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for traj in &data.trajectories {
+        arm.reset_home()?;
+        let start = arm.tcp_to_base();
+        for w in traj.windows(2) {
+            let d = w[0].delta_to(&w[1]).to_rotvec6();
+            let tick = arm.step(&d, 0.0)?;
+            let want = w[1].position - traj[0].position;
+            let got = tick.tcp_to_base.position - start.position;
+            sum += (want - got).norm() * 1e3;
+            n += 1;
         }
-    };
+    }
+    Ok(if n == 0 { 0.0 } else { sum / n as f64 })
 }
 
-impl SimEnv {
-    pub(crate) fn new(robot: Robot, task: &Task, spec: &ArmSpec) -> Result<Self> {
-        Ok(match robot {
-            Robot::Fr3 => SimEnv::Fr3(Box::new(TaskEnv::fr3(task.clone(), spec)?)),
-            Robot::Ur5 => SimEnv::Ur5(Box::new(TaskEnv::ur5(task.clone(), spec)?)),
-        })
-    }
-
-    /// The calibration motion from the arm's home pose, and the adapter fit.
-    pub(crate) fn calibrate(
-        &mut self,
-        calib: &CalibParams,
-        adapter: &AdapterParams,
-        seed: u64,
-    ) -> Result<(ActionAdapter, CalibrationData)> {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        on_env!(self, |env| {
-            env.reset_eval(0, seed)?;
-            let home = env.embodiment().home();
-            let r = space_sim::replay::calibrate(
-                env.embodiment_mut(),
-                calib,
-                adapter,
-                &mut rng,
-                |a, _| {
-                    a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-                        reason: e.to_string(),
-                    })
-                },
-            )
-            .context("calibration failed")?;
-            Ok(r)
-        })
-    }
-
-    /// Send each trajectory's recorded state deltas as raw commands from the
-    /// home pose and return the mean position error (mm) against the
-    /// recorded trajectory, relative to its start.
-    pub(crate) fn raw_tracking_error_mm(&mut self, data: &CalibrationData) -> Result<f64> {
-        on_env!(self, |env| {
-            env.reset_eval(0, 0)?;
-            let home = env.embodiment().home();
-            let arm = env.embodiment_mut();
-            let (mut sum, mut n) = (0.0, 0usize);
-            for traj in &data.trajectories {
-                arm.reset(&home)?;
-                let start = arm.tcp_to_base();
-                for w in traj.windows(2) {
-                    let d = w[0].delta_to(&w[1]).to_rotvec6();
-                    let tick = arm.step(&d, 0.0)?;
-                    let want = w[1].position - traj[0].position;
-                    let got = tick.tcp_to_base.position - start.position;
-                    sum += (want - got).norm() * 1e3;
-                    n += 1;
-                }
-            }
-            Ok(if n == 0 { 0.0 } else { sum / n as f64 })
-        })
-    }
-
-    /// Inject `plan`'s faults into the following rollouts.
-    pub(crate) fn set_faults(&mut self, plan: FaultPlan) -> Result<()> {
-        on_env!(self, |env| env.embodiment_mut().set_faults(plan))?;
-        Ok(())
-    }
-
-    pub(crate) fn rollout(
-        &mut self,
-        exec: &mut Executor,
-        policy: &mut SimPolicy,
-        layout: Layout,
-        options: RolloutOptions,
-    ) -> Result<RolloutOutcome> {
-        Ok(on_env!(self, |env| rollout(
-            env.as_mut(),
-            exec,
-            policy,
-            layout,
-            options
-        ))?)
-    }
+/// A task environment set up for the rollouts of one evaluation.
+fn rollout_env(setting: &EvalSetting, task: &Task, spec: &ArmSpec) -> Result<AnyTaskEnv> {
+    let mut env = task_env(setting.robot, task, spec)?;
+    env.set_faults(setting.faults)?;
+    Ok(env)
 }
 
 /// A trained [`MlpPolicy`] reading the simulator's [`TaskObs`]: the flat
 /// observation is re-ordered into the policy's feature layout by name.
 #[derive(Clone)]
-pub(crate) struct SimPolicy {
+pub struct SimPolicy {
     inner: MlpPolicy,
     index_map: Vec<usize>,
     flat: [f64; TaskObs::DIM],
@@ -131,7 +80,9 @@ pub(crate) struct SimPolicy {
 }
 
 impl SimPolicy {
-    pub(crate) fn new(inner: MlpPolicy) -> Result<Self> {
+    /// Wrap `inner`; fails when its observations are not the simulator's
+    /// task observations.
+    pub fn new(inner: MlpPolicy) -> Result<Self> {
         let spec = inner.feature_spec().clone();
         let index_map = spec
             .task_obs_index_map(&TaskObs::names())
@@ -145,7 +96,8 @@ impl SimPolicy {
         })
     }
 
-    pub(crate) fn load(dir: &std::path::Path) -> Result<Self> {
+    /// Load the checkpoint `space train` wrote to `dir`.
+    pub fn load(dir: &std::path::Path) -> Result<Self> {
         let p = MlpPolicy::load(dir).with_context(|| {
             format!(
                 "cannot load a policy from {} (train one with `space train`)",
@@ -155,7 +107,8 @@ impl SimPolicy {
         Self::new(p)
     }
 
-    pub(crate) fn inner(&self) -> &MlpPolicy {
+    /// The wrapped policy.
+    pub fn inner(&self) -> &MlpPolicy {
         &self.inner
     }
 }
@@ -196,7 +149,7 @@ impl Policy<TaskObs> for SimPolicy {
 /// How a policy's actions become commands (SPEC §4 rows and baselines).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub(crate) enum ExecutorKind {
+pub enum ExecutorKind {
     /// A command policy, its commands sent as predicted.
     Command,
     /// Δp through the adapter: calibrated W0, b0 and LMS online (SPACE).
@@ -214,10 +167,12 @@ pub(crate) enum ExecutorKind {
 }
 
 impl ExecutorKind {
-    pub(crate) const NAMES: &'static str =
+    /// Every executor's name, for messages.
+    pub const NAMES: &'static str =
         "command, adapter, adapter-offline, adapter-online, raw, accumulate, gain-tuned";
 
-    pub(crate) fn parse(s: &str) -> Option<Self> {
+    /// The executor called `s` (see [`ExecutorKind::NAMES`]).
+    pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "command" => Self::Command,
             "adapter" => Self::Adapter,
@@ -230,7 +185,8 @@ impl ExecutorKind {
         })
     }
 
-    pub(crate) fn mode(self) -> ExecMode {
+    /// How `space-core`'s executor runs it.
+    pub fn mode(self) -> ExecMode {
         match self {
             Self::Command => ExecMode::Command,
             Self::Adapter | Self::AdapterOffline | Self::AdapterOnline => ExecMode::Adapter,
@@ -239,7 +195,8 @@ impl ExecutorKind {
         }
     }
 
-    pub(crate) fn name(self) -> &'static str {
+    /// Its name on the command line and in results.
+    pub fn name(self) -> &'static str {
         match self {
             Self::Command => "command",
             Self::Adapter => "adapter",
@@ -254,59 +211,74 @@ impl ExecutorKind {
 
 /// One evaluation condition: where, what task, which executor, how many.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub(crate) struct EvalSetting {
-    pub(crate) robot: Robot,
-    pub(crate) arm: ArmSpec,
-    pub(crate) task: TaskConfig,
-    pub(crate) executor: ExecutorKind,
-    pub(crate) exec: ExecParams,
-    pub(crate) calib: CalibParams,
-    pub(crate) calib_seed: u64,
-    pub(crate) adapter: AdapterParams,
+pub struct EvalSetting {
+    /// The deployed robot.
+    pub robot: RobotKind,
+    /// Its unit, controller, rate, gains and physics.
+    pub arm: ArmSpec,
+    /// The task.
+    pub task: TaskConfig,
+    /// How the policy's actions become commands.
+    pub executor: ExecutorKind,
+    /// Executor parameters (actions executed per chunk).
+    pub exec: ExecParams,
+    /// The calibration motion before the rollouts.
+    pub calib: CalibParams,
+    /// Seed of the calibration motion.
+    pub calib_seed: u64,
+    /// Adapter parameters (LMS step, ...).
+    pub adapter: AdapterParams,
     /// Rollouts in the whole evaluation (all shards).
-    pub(crate) rollouts: usize,
+    pub rollouts: usize,
     /// Seed of rollout 0 (rollout i uses seed + i and layout i mod 10).
-    pub(crate) seed: u64,
+    pub seed: u64,
     /// Keep the adapter across rollouts (sequential, one worker).
-    pub(crate) continuous: bool,
+    pub continuous: bool,
     /// Record adapter-bias traces.
-    pub(crate) trace: bool,
+    pub trace: bool,
     /// Use this saved adapter (`space calibrate`) instead of calibrating.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub(crate) adapter_file: Option<std::path::PathBuf>,
+    pub adapter_file: Option<std::path::PathBuf>,
     /// Faults injected into every rollout (not into the calibration).
     #[serde(default, skip_serializing_if = "FaultPlan::is_empty")]
-    pub(crate) faults: FaultPlan,
+    pub faults: FaultPlan,
 }
 
 /// What the calibration before an evaluation gave.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub(crate) struct CalibSummary {
+pub struct CalibSummary {
     /// diag(W0).
-    pub(crate) w0_diag: [f64; 6],
+    pub w0_diag: [f64; 6],
     /// b0.
-    pub(crate) b0: [f64; 6],
+    pub b0: [f64; 6],
     /// Gain-tuning: the chosen (Kp ×, Kd ×) and the tracking error of every
     /// candidate, mm.
-    pub(crate) gain_search: Vec<(f64, f64, f64)>,
-    pub(crate) chosen_gains: Option<(f64, f64)>,
+    pub gain_search: Vec<(f64, f64, f64)>,
+    /// Gain-tuning: the chosen (Kp ×, Kd ×).
+    pub chosen_gains: Option<(f64, f64)>,
 }
 
 /// An evaluation's (or a shard's) results.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub(crate) struct EvalOutcome {
-    pub(crate) setting: EvalSetting,
-    pub(crate) calibration: Option<CalibSummary>,
+pub struct EvalOutcome {
+    /// What was evaluated.
+    pub setting: EvalSetting,
+    /// What the calibration before the rollouts gave (adapter executors
+    /// and gain tuning).
+    pub calibration: Option<CalibSummary>,
     /// Rollout indices of this shard, in order.
-    pub(crate) indices: Vec<usize>,
-    pub(crate) outcomes: Vec<RolloutOutcome>,
+    pub indices: Vec<usize>,
+    /// One outcome per rollout of `indices`.
+    pub outcomes: Vec<RolloutOutcome>,
 }
 
 /// `i/n`: the `i`-th (0-based) of `n` interleaved slices of the rollouts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub(crate) struct Shard {
-    pub(crate) index: usize,
-    pub(crate) count: usize,
+pub struct Shard {
+    /// This shard, 0-based.
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
 }
 
 impl Default for Shard {
@@ -316,7 +288,8 @@ impl Default for Shard {
 }
 
 impl Shard {
-    pub(crate) fn parse(s: &str) -> std::result::Result<Self, String> {
+    /// `i/n` from the command line; the error is the message to show.
+    pub fn parse(s: &str) -> std::result::Result<Self, String> {
         let (i, n) = s
             .split_once('/')
             .ok_or_else(|| format!("--shard `{s}`: use i/n, e.g. 0/4"))?;
@@ -335,14 +308,15 @@ impl Shard {
     }
 
     /// This shard's items out of `0..total` (every n-th from i).
-    pub(crate) fn indices(&self, total: usize) -> Vec<usize> {
+    pub fn indices(&self, total: usize) -> Vec<usize> {
         (self.index..total).step_by(self.count).collect()
     }
 }
 
 /// The gain-tuning grid of the paper: Kp × {2, 4, 6, 8}, Kd × {1, 2, 3, 4}.
-pub(crate) const GAIN_GRID_KP: [f64; 4] = [2.0, 4.0, 6.0, 8.0];
-pub(crate) const GAIN_GRID_KD: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
+pub const GAIN_GRID_KP: [f64; 4] = [2.0, 4.0, 6.0, 8.0];
+/// See [`GAIN_GRID_KP`].
+pub const GAIN_GRID_KD: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
 
 fn adapter_params(setting: &EvalSetting) -> AdapterParams {
     let mut p = setting.adapter;
@@ -354,7 +328,7 @@ fn adapter_params(setting: &EvalSetting) -> AdapterParams {
 
 /// Calibrate (and for gain tuning, search the gains) as the setting asks.
 /// Returns the adapter, the arm spec to deploy and the summary.
-pub(crate) fn prepare(
+pub fn prepare(
     setting: &EvalSetting,
 ) -> Result<(Option<ActionAdapter>, ArmSpec, Option<CalibSummary>)> {
     let task = Task::new(setting.task.clone())?;
@@ -381,8 +355,8 @@ pub(crate) fn prepare(
             Ok((Some(adapter), setting.arm.clone(), Some(summary)))
         }
         ExecutorKind::Adapter | ExecutorKind::AdapterOffline => {
-            let mut env = SimEnv::new(setting.robot, &task, &setting.arm)?;
-            let (adapter, _) = env.calibrate(&setting.calib, &params, setting.calib_seed)?;
+            let mut env = task_env(setting.robot, &task, &setting.arm)?;
+            let (adapter, _) = calibrate(&mut env, &setting.calib, &params, setting.calib_seed)?;
             let summary = CalibSummary {
                 w0_diag: std::array::from_fn(|i| adapter.w0()[(i, i)]),
                 b0: std::array::from_fn(|i| adapter.b0()[i]),
@@ -392,8 +366,8 @@ pub(crate) fn prepare(
         }
         ExecutorKind::GainTuned => {
             // The calibration data on the deployed gains is the reference.
-            let mut env = SimEnv::new(setting.robot, &task, &setting.arm)?;
-            let (_, data) = env.calibrate(&setting.calib, &params, setting.calib_seed)?;
+            let mut env = task_env(setting.robot, &task, &setting.arm)?;
+            let (_, data) = calibrate(&mut env, &setting.calib, &params, setting.calib_seed)?;
             let grid: Vec<(f64, f64)> = GAIN_GRID_KP
                 .iter()
                 .flat_map(|&kp| GAIN_GRID_KD.iter().map(move |&kd| (kp, kd)))
@@ -406,8 +380,8 @@ pub(crate) fn prepare(
                         kd_scale: setting.arm.kd_scale * kd,
                         ..setting.arm.clone()
                     };
-                    let mut env = SimEnv::new(setting.robot, &task, &spec)?;
-                    Ok((kp, kd, env.raw_tracking_error_mm(&data)?))
+                    let mut env = task_env(setting.robot, &task, &spec)?;
+                    Ok((kp, kd, raw_tracking_error_mm(&mut env, &data)?))
                 })
                 .collect();
             let errors = errors.into_iter().collect::<Result<Vec<_>>>()?;
@@ -439,7 +413,7 @@ pub(crate) fn prepare(
 /// Evaluate `policy` on this shard of the setting's rollouts, in parallel on
 /// the current rayon pool. Deterministic: rollout `i` depends only on the
 /// setting and `i`.
-pub(crate) fn evaluate(
+pub fn evaluate(
     setting: &EvalSetting,
     policy: &SimPolicy,
     shard: Shard,
@@ -473,13 +447,12 @@ pub(crate) fn evaluate(
         trace: setting.trace,
     };
     let outcomes: Vec<RolloutOutcome> = if setting.continuous {
-        let mut env = SimEnv::new(setting.robot, &task, &spec)?;
-        env.set_faults(setting.faults)?;
+        let mut env = rollout_env(setting, &task, &spec)?;
         let mut exec = make_exec()?;
         let mut pol = policy.clone();
         let mut out = Vec::new();
         for &i in &indices {
-            out.push(env.rollout(&mut exec, &mut pol, layout(i), options)?);
+            out.push(rollout(&mut env, &mut exec, &mut pol, layout(i), options)?);
             progress();
         }
         out
@@ -487,16 +460,18 @@ pub(crate) fn evaluate(
         let results: Vec<Result<RolloutOutcome>> = indices
             .par_iter()
             .map_init(
-                || -> Result<(SimEnv, Executor, SimPolicy)> {
-                    let mut env = SimEnv::new(setting.robot, &task, &spec)?;
-                    env.set_faults(setting.faults)?;
-                    Ok((env, make_exec()?, policy.clone()))
+                || -> Result<(AnyTaskEnv, Executor, SimPolicy)> {
+                    Ok((
+                        rollout_env(setting, &task, &spec)?,
+                        make_exec()?,
+                        policy.clone(),
+                    ))
                 },
                 |state, &i| {
                     let (env, exec, pol) = state.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
-                    let r = env.rollout(exec, pol, layout(i), options);
+                    let r = rollout(env, exec, pol, layout(i), options);
                     progress();
-                    r
+                    Ok(r?)
                 },
             )
             .collect();
@@ -512,7 +487,7 @@ pub(crate) fn evaluate(
 
 /// Combine shards of one evaluation (same setting) into one, ordered by
 /// rollout index. Fails on overlapping or missing rollouts.
-pub(crate) fn merge_outcomes(mut parts: Vec<EvalOutcome>) -> Result<EvalOutcome> {
+pub fn merge_outcomes(mut parts: Vec<EvalOutcome>) -> Result<EvalOutcome> {
     let first = parts.first().context("nothing to merge")?.clone();
     let total = first.setting.rollouts;
     let key = serde_json::to_string(&first.setting)?;

@@ -1,0 +1,605 @@
+//! The paper's thirteen experiments in simulation, as library code.
+//!
+//! - [`TABLE`] describes every experiment by data: its conditions (each
+//!   with the paper's figure, how it is measured and how it is shown) and
+//!   its claims (each with its pass rule); the vocabulary is in [`spec`].
+//! - A [`Runner`] runs one experiment by id: the experiment's own code
+//!   makes its datasets and policies (in [`replay`](self) for the tracking
+//!   tests, `transfer` for the cross-embodiment ones, `robustness` for
+//!   rate, payload and gains, `ablation` for the adapter's parts and its
+//!   alternatives), then one function, driven by the table, evaluates
+//!   every rollout condition, and another turns the measurements into the
+//!   experiment's rows, claims, numbers and plot ([`crate::results`]).
+//! - Everything expensive goes through the [`Cache`], so a rerun only
+//!   re-renders.
+//!
+//! Running one experiment from a program (the smoke preset's numbers mean
+//! nothing; `Preset::quick()` is the default of `space reproduce`):
+//!
+//! ```no_run
+//! use space_cli::experiments::Runner;
+//! use space_cli::preset::Preset;
+//!
+//! let out = std::env::temp_dir().join("space-replay");
+//! let mut runner = Runner::new(&out, Preset::smoke(), 0, Some(2))?;
+//! let e = runner.run("replay")?;
+//! for c in &e.claims {
+//!     println!("{}: {} ({})", c.claim, c.reproduced, c.measured);
+//! }
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+mod ablation;
+mod replay;
+mod robustness;
+pub mod spec;
+mod table;
+mod transfer;
+
+pub use spec::{ClaimSpec, Condition, ExperimentSpec, PaperFigure};
+pub use table::TABLE;
+
+use crate::cache::{Cache, SourceSpec};
+use crate::engine::{EvalOutcome, EvalSetting};
+use crate::plot::{self, Bar};
+use crate::preset::Preset;
+use crate::results::{mean, Experiment, Pooled, Row};
+use anyhow::{Context, Result};
+use indicatif::ProgressBar;
+use space_core::calib::CalibParams;
+use space_core::exec::ExecParams;
+use space_core::{ActionTarget, AdapterParams};
+use space_policy::TrainConfig;
+use space_sim::robots::{ArmSpec, PlantKind};
+use space_sim::tasks::record::{RecordConfig, Source};
+use space_sim::tasks::{TaskConfig, TaskKind};
+use space_sim::{FaultPlan, HardwareUnit, RobotKind};
+use spec::{expand, fill, render_claim, Fill, How, Measurement, Over, Reading, Trained, Unit};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Every experiment id, in report order.
+pub fn ids() -> impl Iterator<Item = &'static str> {
+    TABLE.iter().map(|e| e.id)
+}
+
+/// The experiment `id`.
+pub fn spec(id: &str) -> Option<&'static ExperimentSpec> {
+    TABLE.iter().find(|e| e.id == id)
+}
+
+/// Runs experiments into one output folder (plots in `OUT/plots/`, the
+/// cache in `OUT/cache/`) with one preset and base seed.
+pub struct Runner {
+    out: PathBuf,
+    preset: Preset,
+    seed: u64,
+    pool: rayon::ThreadPool,
+    cache: Cache,
+    progress: ProgressBar,
+    current: String,
+}
+
+impl Runner {
+    /// A runner writing to `out` with `preset` and base seed `seed`, on
+    /// `threads` workers (default: all cores). Results do not depend on the
+    /// thread count, except through training (bit-identical for a given
+    /// count; the count is part of the checkpoints' cache key).
+    pub fn new(
+        out: impl AsRef<Path>,
+        preset: Preset,
+        seed: u64,
+        threads: Option<usize>,
+    ) -> Result<Self> {
+        let out = out.as_ref().to_path_buf();
+        let pool = crate::eval::thread_pool(threads)?;
+        std::fs::create_dir_all(out.join("plots"))
+            .with_context(|| format!("cannot create output folder {}", out.display()))?;
+        Ok(Self {
+            cache: Cache::new(&out, pool.current_num_threads()),
+            out,
+            preset,
+            seed,
+            pool,
+            progress: ProgressBar::hidden(),
+            current: String::new(),
+        })
+    }
+
+    /// Report progress on `pb` (hidden by default).
+    pub fn with_progress(mut self, pb: ProgressBar) -> Self {
+        self.progress = pb;
+        self
+    }
+
+    /// The progress bar.
+    pub fn progress(&self) -> &ProgressBar {
+        &self.progress
+    }
+
+    /// The output folder.
+    pub fn out(&self) -> &Path {
+        &self.out
+    }
+
+    /// The preset.
+    pub fn preset(&self) -> &Preset {
+        &self.preset
+    }
+
+    /// The base seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Run experiment `id` (see [`ids`]), reusing whatever the cache holds.
+    pub fn run(&mut self, id: &str) -> Result<Experiment> {
+        let spec = spec(id).with_context(|| {
+            format!(
+                "unknown experiment `{id}`: use {}",
+                ids().collect::<Vec<_>>().join(", ")
+            )
+        })?;
+        self.current = id.to_string();
+        self.status("starting");
+        let t = Instant::now();
+        let measured = measure(self, spec).with_context(|| format!("experiment {id}"))?;
+        let mut e = self
+            .assemble(spec, measured)
+            .with_context(|| format!("experiment {id}"))?;
+        e.wall_s = t.elapsed().as_secs_f64();
+        Ok(e)
+    }
+
+    pub(crate) fn status(&self, what: &str) {
+        self.progress
+            .set_message(format!("[{}] {what}", self.current));
+    }
+
+    pub(crate) fn cache(&self) -> &Cache {
+        &self.cache
+    }
+
+    /// Record (or reuse) a dataset.
+    pub(crate) fn dataset(&self, key: &str, config: RecordConfig) -> Result<PathBuf> {
+        self.cache.dataset(key, config, &|s| self.status(s))
+    }
+
+    /// Train (or reuse) one model per training seed.
+    pub(crate) fn models(&self, key: &str, sources: &[SourceSpec]) -> Result<Vec<PathBuf>> {
+        (0..self.preset.seeds as u64)
+            .map(|s| {
+                let config = TrainConfig {
+                    epochs: self.preset.epochs,
+                    steps_per_epoch: Some(self.preset.steps_per_epoch),
+                    seed: self.seed.wrapping_add(s),
+                    ..Default::default()
+                };
+                self.cache.model(key, sources, config, &|m| self.status(m))
+            })
+            .collect()
+    }
+
+    /// The recording of `episodes` demos of `task` from `source` on the
+    /// rapier plant, attempt seeds from base seed + `seed`.
+    pub(crate) fn record_config(
+        &self,
+        task: TaskKind,
+        source: Source,
+        episodes: usize,
+        seed: u64,
+    ) -> RecordConfig {
+        RecordConfig {
+            task: TaskConfig::new(task),
+            source,
+            arm: ArmSpec {
+                plant: PlantKind::Rapier,
+                ..Default::default()
+            },
+            episodes,
+            seed: self.seed.wrapping_add(seed),
+            ..Default::default()
+        }
+    }
+
+    /// The FR3 unit-1 pick-and-place data and its Δp and command policies
+    /// (shared by the unit, rate, payload, Kp, raw, ablation and
+    /// alternatives experiments).
+    pub(crate) fn unit_models(&self) -> Result<Models> {
+        let data = self.dataset(
+            "fr3-unit1-pnp-box",
+            self.record_config(TaskKind::PnpBox, Source::Fr3, self.preset.unit_demos, 0),
+        )?;
+        Ok(Models {
+            delta: self.models("unit1-delta", &[delta(&data, false)])?,
+            command: self.models("unit1-command", &[command(&data, false)])?,
+            fr3_only: vec![],
+        })
+    }
+
+    /// Roll the unit-1 pick-and-place policies ([`Runner::unit_models`])
+    /// out under every condition of `spec`: the whole of the experiments
+    /// that change only where and how those policies run.
+    pub(crate) fn on_unit_policies(
+        &self,
+        spec: &ExperimentSpec,
+        protocol: String,
+    ) -> Result<Measured> {
+        let mut m = Measured::new(protocol);
+        self.evaluate(spec, TaskKind::PnpBox, &self.unit_models()?, &mut m)?;
+        Ok(m)
+    }
+
+    /// The evaluation setting of rollout condition `c` on `task`.
+    pub(crate) fn setting(&self, c: &Condition, task: TaskKind) -> Result<EvalSetting> {
+        let How::Rollouts {
+            executor, deploy, ..
+        } = c.how
+        else {
+            anyhow::bail!("condition {} has no rollouts", c.id);
+        };
+        let mut s = EvalSetting {
+            robot: RobotKind::Fr3,
+            arm: ArmSpec {
+                plant: PlantKind::Rapier,
+                seed: self.seed,
+                unit: Some(match deploy.unit {
+                    Unit::One => HardwareUnit::fr3_unit_1(),
+                    Unit::Two => HardwareUnit::fr3_unit_2(),
+                }),
+                ..Default::default()
+            },
+            task: TaskConfig::new(task),
+            executor,
+            exec: ExecParams::default(),
+            calib: CalibParams::default(),
+            calib_seed: self.seed.wrapping_add(77),
+            adapter: AdapterParams::default(),
+            rollouts: if deploy.ablation_rollouts {
+                self.preset.ablation_rollouts
+            } else {
+                self.preset.rollouts
+            },
+            seed: self.seed.wrapping_add(100_000),
+            continuous: deploy.continuous,
+            trace: deploy.trace,
+            adapter_file: None,
+            faults: FaultPlan::default(),
+        };
+        s.arm.control_rate_hz = deploy.rate_hz;
+        s.arm.kp_scale = deploy.kp_scale;
+        if let Some(kg) = deploy.object_mass_kg {
+            s.task.object_mass = Some(kg);
+        }
+        Ok(s)
+    }
+
+    /// Evaluate every rollout condition of `spec` on `task` (`{t}` in the
+    /// ids replaced by it) with the policies `models`, one evaluation per
+    /// training seed, pooled; in table order, into `m`.
+    pub(crate) fn evaluate(
+        &self,
+        spec: &ExperimentSpec,
+        task: TaskKind,
+        models: &Models,
+        m: &mut Measured,
+    ) -> Result<()> {
+        let t = Some(task);
+        for c in spec.conditions {
+            let How::Rollouts { policy, cache, .. } = c.how else {
+                continue;
+            };
+            let setting = self.setting(c, task)?;
+            let key = expand(cache, t);
+            let mut evals = Vec::new();
+            for (s, model) in models.get(policy)?.iter().enumerate() {
+                evals.push(self.cache.eval(
+                    &format!("{key}-s{s}"),
+                    model,
+                    &setting,
+                    &self.pool,
+                    &|x| self.status(x),
+                )?);
+            }
+            let id = expand(c.id, t);
+            m.values
+                .insert(id.clone(), Measurement::rate(Pooled::of(&evals)));
+            m.evals.insert(id, evals);
+        }
+        Ok(())
+    }
+
+    /// The bars of `spec`'s conditions that have one (success rates with
+    /// their interval, or measured values).
+    pub(crate) fn bars(&self, spec: &ExperimentSpec, m: &Measured) -> Result<Vec<Bar>> {
+        let mut bars = Vec::new();
+        for (c, t) in rows_of(spec, &m.tasks) {
+            let Some((label, group)) = c.bar else {
+                continue;
+            };
+            let v = m.get(&expand(c.id, t))?;
+            let label = fill(label, &|n| m.var(n, t))?;
+            bars.push(match (&v.rate, v.value) {
+                (Some(p), _) => Bar {
+                    label,
+                    value: p.pct(),
+                    interval: Some((100.0 * p.rate.ci_low, 100.0 * p.rate.ci_high)),
+                    group,
+                },
+                (None, Some(value)) => Bar {
+                    label,
+                    value,
+                    interval: None,
+                    group,
+                },
+                (None, None) => anyhow::bail!("condition {} measured nothing", c.id),
+            });
+        }
+        Ok(bars)
+    }
+
+    /// The experiment's results from the table and the measurements: rows
+    /// (paper beside simulation), rollout numbers, claims with verdicts, and
+    /// the success plot.
+    fn assemble(&self, spec: &ExperimentSpec, m: Measured) -> Result<Experiment> {
+        let mut e = Experiment::new(spec.id, spec.title, m.protocol.clone());
+        for (c, t) in rows_of(spec, &m.tasks) {
+            let id = expand(c.id, t);
+            let v = m.get(&id)?;
+            e.rows.push(Row {
+                condition: fill(c.label, &|n| m.var(n, t))?,
+                paper: c.paper.to_string(),
+                sim: v.show(c.show)?,
+            });
+            if let (How::Rollouts { .. }, Some(p)) = (c.how, &v.rate) {
+                e.number(&id, p);
+            }
+        }
+        let figure = |id: &str| {
+            spec.condition(id)
+                .map(|c| c.paper)
+                .with_context(|| format!("no condition `{id}` in {}", spec.id))
+        };
+        for claim in spec.claims {
+            let per_task = claim.conditions().iter().any(|id| id.contains("{t}"));
+            match (claim.over, per_task) {
+                (Over::Average, _) => {
+                    let r = Averages { m: &m };
+                    e.claims.push(render_claim(claim, None, &r, &figure)?);
+                }
+                (Over::Each, true) => {
+                    for &t in &m.tasks {
+                        let r = ForTask {
+                            m: &m,
+                            task: Some(t),
+                        };
+                        e.claims.push(render_claim(claim, Some(t), &r, &figure)?);
+                    }
+                }
+                (Over::Each, false) => {
+                    let r = ForTask { m: &m, task: None };
+                    e.claims.push(render_claim(claim, None, &r, &figure)?);
+                }
+            }
+        }
+        for (k, v) in &m.numbers {
+            e.numbers.insert(k.clone(), v.clone());
+        }
+        if spec.success_plot {
+            let file = format!("plots/{}.svg", e.id);
+            plot::bars(
+                &self.out.join(&file),
+                &format!("{} — success rate (95 % CI)", e.title),
+                "success, %",
+                100.0,
+                &self.bars(spec, &m)?,
+            )?;
+            e.plots.push(file);
+        }
+        e.plots.extend(m.plots);
+        Ok(e)
+    }
+}
+
+/// The rows of `spec` in order: the per-task conditions for each task,
+/// task by task, then the others.
+fn rows_of<'a>(
+    spec: &'a ExperimentSpec,
+    tasks: &'a [TaskKind],
+) -> impl Iterator<Item = (&'a Condition, Option<TaskKind>)> + 'a {
+    let per_task = tasks.iter().flat_map(move |&t| {
+        spec.conditions
+            .iter()
+            .filter(|c| c.per_task())
+            .map(move |c| (c, Some(t)))
+    });
+    let others = spec
+        .conditions
+        .iter()
+        .filter(|c| !c.per_task())
+        .map(|c| (c, None));
+    per_task.chain(others)
+}
+
+/// The trained policies an experiment's conditions roll out (one
+/// checkpoint per training seed).
+#[derive(Debug, Default)]
+pub(crate) struct Models {
+    pub(crate) delta: Vec<PathBuf>,
+    pub(crate) command: Vec<PathBuf>,
+    pub(crate) fr3_only: Vec<PathBuf>,
+}
+
+impl Models {
+    fn get(&self, which: Trained) -> Result<&[PathBuf]> {
+        let m = match which {
+            Trained::Delta => &self.delta,
+            Trained::Command => &self.command,
+            Trained::Fr3Only => &self.fr3_only,
+        };
+        anyhow::ensure!(
+            !m.is_empty(),
+            "no {which:?} policy was trained for this experiment"
+        );
+        Ok(m)
+    }
+}
+
+/// What an experiment's own code measured: the protocol in words, the
+/// tasks of its per-task conditions, every condition's measurement (by id,
+/// `{t}` replaced), and what the table does not describe (extra numbers,
+/// extra plots, values for the labels' placeholders).
+#[derive(Debug, Default)]
+pub(crate) struct Measured {
+    pub(crate) protocol: String,
+    pub(crate) tasks: Vec<TaskKind>,
+    pub(crate) values: BTreeMap<String, Measurement>,
+    pub(crate) evals: BTreeMap<String, Vec<EvalOutcome>>,
+    pub(crate) numbers: Vec<(String, serde_json::Value)>,
+    pub(crate) plots: Vec<String>,
+    pub(crate) vars: Vec<(&'static str, f64)>,
+}
+
+impl Measured {
+    pub(crate) fn new(protocol: String) -> Self {
+        Self {
+            protocol,
+            ..Default::default()
+        }
+    }
+
+    fn get(&self, id: &str) -> Result<&Measurement> {
+        self.values
+            .get(id)
+            .with_context(|| format!("condition {id} was not measured"))
+    }
+
+    /// Set condition `id`'s measured value.
+    pub(crate) fn set_value(&mut self, id: &str, v: f64) {
+        self.values.entry(id.to_string()).or_default().value = Some(v);
+    }
+
+    /// Record an extra number.
+    pub(crate) fn number(&mut self, key: &str, v: impl serde::Serialize) {
+        self.numbers
+            .push((key.into(), serde_json::to_value(v).unwrap_or_default()));
+    }
+
+    /// The average success (%) of per-task condition `id` over the tasks.
+    pub(crate) fn average_pct(&self, id: &str) -> Result<f64> {
+        Averages { m: self }.pct(id)
+    }
+
+    fn var(&self, name: &str, task: Option<TaskKind>) -> Option<Fill> {
+        if name == "t" {
+            return task.map(|t| Fill::Text(t.name().into()));
+        }
+        self.vars
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| Fill::Num(*v))
+    }
+}
+
+/// The measurements of one task (or of an experiment without tasks).
+struct ForTask<'a> {
+    m: &'a Measured,
+    task: Option<TaskKind>,
+}
+
+impl Reading for ForTask<'_> {
+    fn pct(&self, id: &str) -> Result<f64> {
+        let v = self.m.get(&expand(id, self.task))?;
+        Ok(v.rate.as_ref().context("no success rate measured")?.pct())
+    }
+    fn completion(&self, id: &str) -> Result<Option<f64>> {
+        let v = self.m.get(&expand(id, self.task))?;
+        Ok(v.rate
+            .as_ref()
+            .context("no success rate measured")?
+            .median_completion_s)
+    }
+    fn value(&self, id: &str) -> Result<f64> {
+        self.m
+            .get(&expand(id, self.task))?
+            .value
+            .with_context(|| format!("condition {id} has no measured value"))
+    }
+}
+
+/// Each condition's average over the experiment's tasks.
+struct Averages<'a> {
+    m: &'a Measured,
+}
+
+impl Averages<'_> {
+    fn each(&self, id: &str, f: &dyn Fn(&ForTask<'_>) -> Result<f64>) -> Result<f64> {
+        let v = self
+            .m
+            .tasks
+            .iter()
+            .map(|&t| {
+                f(&ForTask {
+                    m: self.m,
+                    task: Some(t),
+                })
+            })
+            .collect::<Result<Vec<_>>>()
+            .with_context(|| format!("averaging {id}"))?;
+        Ok(mean(v.into_iter()))
+    }
+}
+
+impl Reading for Averages<'_> {
+    fn pct(&self, id: &str) -> Result<f64> {
+        self.each(id, &|r| r.pct(id))
+    }
+    fn completion(&self, id: &str) -> Result<Option<f64>> {
+        anyhow::bail!("no average completion time of {id}")
+    }
+    fn value(&self, id: &str) -> Result<f64> {
+        self.each(id, &|r| r.value(id))
+    }
+}
+
+/// Δp labels from `data`.
+pub(crate) fn delta(data: &Path, mask: bool) -> SourceSpec {
+    SourceSpec::new(data, ActionTarget::StateDelta, mask)
+}
+
+/// Command labels from `data`.
+pub(crate) fn command(data: &Path, mask: bool) -> SourceSpec {
+    SourceSpec::new(data, ActionTarget::Command, mask)
+}
+
+/// Run the experiment's own code.
+fn measure(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
+    match spec.id {
+        "replay" => replay::replay(r, spec),
+        "calib-traj" => replay::calib_traj(r, spec),
+        "cotrain" => transfer::cotrain(r, spec),
+        "zero-shot" => transfer::zero_shot(r, spec),
+        "hand" => transfer::hand(r, spec),
+        "unit" => transfer::unit(r, spec),
+        "many-units" => transfer::many_units(r, spec),
+        "rate" => robustness::rate(r, spec),
+        "payload" => robustness::payload(r, spec),
+        "kp" => robustness::kp(r, spec),
+        "raw" => ablation::raw(r, spec),
+        "ablation" => ablation::ablation(r, spec),
+        "alternatives" => ablation::alternatives(r, spec),
+        other => anyhow::bail!("experiment `{other}` has no code"),
+    }
+}
+
+/// Write `results.json` and `report.md` for `results` into `out`.
+pub fn write_outputs(out: &Path, results: &crate::results::ReproduceResults) -> Result<()> {
+    crate::output::write_json(&out.join("results.json"), results)?;
+    let report = crate::report::markdown(results);
+    space_core::util::write_atomic(&out.join("report.md"), report.as_bytes())
+        .with_context(|| format!("cannot write {}", out.join("report.md").display()))
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

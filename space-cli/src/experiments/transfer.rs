@@ -1,0 +1,128 @@
+//! Data from one embodiment deployed on another: UR5 + FR3 co-training
+//! (`cotrain`), UR5-only data (`zero-shot`), hand-held gripper data
+//! (`hand`), another unit of the same robot (`unit`) and fleet data
+//! (`many-units`).
+
+use super::{command, delta, ExperimentSpec, Measured, Models, Runner};
+use anyhow::Result;
+use space_sim::tasks::record::{Fleet, Source};
+use space_sim::tasks::TaskKind;
+
+pub(super) fn cotrain(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
+    let p = r.preset();
+    let mut m = Measured::new(format!(
+        "Per task: {} FR3 + {} UR5 demos. SPACE: Δp from both, balanced 50/50, UR5 proprio \
+         masked, deployed through the adapter on FR3 unit 1. Baselines: command co-training \
+         (same data and masking), FR3-only Δp + adapter ({} demos).",
+        p.cotrain_fr3, p.cotrain_ur5, p.cotrain_fr3
+    ));
+    m.tasks = p.cotrain_tasks.clone();
+    for (k, &task) in p.cotrain_tasks.iter().enumerate() {
+        let t = task.name();
+        let seed = |base: u64| base + k as u64 * 10_000;
+        let fr3 = r.dataset(
+            &format!("fr3-{t}"),
+            r.record_config(task, Source::Fr3, p.cotrain_fr3, seed(1000)),
+        )?;
+        let ur5 = r.dataset(
+            &format!("ur5-{t}"),
+            r.record_config(task, Source::Ur5, p.cotrain_ur5, seed(2000)),
+        )?;
+        let models = Models {
+            delta: r.models(
+                &format!("cotrain-{t}-delta"),
+                &[delta(&fr3, false), delta(&ur5, true)],
+            )?,
+            command: r.models(
+                &format!("cotrain-{t}-command"),
+                &[command(&fr3, false), command(&ur5, true)],
+            )?,
+            fr3_only: r.models(&format!("fr3only-{t}-delta"), &[delta(&fr3, false)])?,
+        };
+        r.evaluate(spec, task, &models, &mut m)?;
+    }
+    let gap = m.average_pct("{t}_space")? - m.average_pct("{t}_command")?;
+    m.set_value("average", gap);
+    Ok(m)
+}
+
+pub(super) fn zero_shot(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
+    let p = r.preset();
+    let mut m = Measured::new(format!(
+        "{} UR5 demos of sweep; Δp and command policies deployed on FR3 unit 1 (SPACE through \
+         the adapter calibrated there).",
+        p.zero_shot_ur5
+    ));
+    let ur5 = r.dataset(
+        "ur5-sweep",
+        r.record_config(TaskKind::Sweep, Source::Ur5, p.zero_shot_ur5, 3000),
+    )?;
+    let models = Models {
+        delta: r.models("zeroshot-delta", &[delta(&ur5, false)])?,
+        command: r.models("zeroshot-command", &[command(&ur5, false)])?,
+        fr3_only: vec![],
+    };
+    r.evaluate(spec, TaskKind::Sweep, &models, &mut m)?;
+    Ok(m)
+}
+
+pub(super) fn hand(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
+    let p = r.preset();
+    let task = TaskKind::PnpBox;
+    let mut m = Measured::new(format!(
+        "{} hand-held + {} FR3 demos, proprio masked for all sources; SPACE: Δp from both \
+         through the adapter; baseline: FR3 commands + hand Δp as command targets.",
+        p.hand, p.hand_fr3
+    ));
+    let hand = r.dataset(
+        "hand-pnp-box",
+        r.record_config(task, Source::HandHeld, p.hand, 4000),
+    )?;
+    let fr3 = r.dataset(
+        "fr3-hand-pnp-box",
+        r.record_config(task, Source::Fr3, p.hand_fr3, 5000),
+    )?;
+    let models = Models {
+        delta: r.models("hand-delta", &[delta(&fr3, true), delta(&hand, true)])?,
+        command: r.models("hand-command", &[command(&fr3, true), delta(&hand, true)])?,
+        fr3_only: vec![],
+    };
+    r.evaluate(spec, task, &models, &mut m)?;
+    Ok(m)
+}
+
+pub(super) fn unit(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
+    let protocol = format!(
+        "{} demos on FR3 unit 1; evaluated on unit 1 (seen) and unit 2 (unseen), the adapter \
+         calibrated on each.",
+        r.preset().unit_demos
+    );
+    r.on_unit_policies(spec, protocol)
+}
+
+pub(super) fn many_units(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
+    let p = r.preset();
+    let mut m = Measured::new(format!(
+        "{} demos per task from a seeded fleet of {} FR3 units (spread 0.3 around unit 1); \
+         deployed on FR3 unit 2, which is outside the fleet.",
+        p.fleet_demos, p.fleet_units
+    ));
+    m.tasks = p.many_tasks.clone();
+    for (k, &task) in p.many_tasks.iter().enumerate() {
+        let t = task.name();
+        let mut cfg = r.record_config(task, Source::Fr3, p.fleet_demos, 6000 + k as u64 * 10_000);
+        cfg.fleet = Some(Fleet {
+            units: p.fleet_units,
+            spread: 0.3,
+            seed: r.seed().wrapping_add(11),
+        });
+        let data = r.dataset(&format!("fleet-{t}"), cfg)?;
+        let models = Models {
+            delta: r.models(&format!("fleet-{t}-delta"), &[delta(&data, false)])?,
+            command: r.models(&format!("fleet-{t}-command"), &[command(&data, false)])?,
+            fr3_only: vec![],
+        };
+        r.evaluate(spec, task, &models, &mut m)?;
+    }
+    Ok(m)
+}

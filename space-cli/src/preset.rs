@@ -1,0 +1,186 @@
+//! The presets of `space reproduce`: how many demos, rollouts, training
+//! seeds and optimiser steps every experiment gets.
+
+use serde::{Deserialize, Serialize};
+use space_sim::tasks::TaskKind;
+
+/// Counts and budgets of a preset (recorded in `results.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Preset {
+    /// `quick`, `full` or `smoke`.
+    pub name: String,
+    /// Rollouts per condition.
+    pub rollouts: usize,
+    /// Rollouts per condition of the adapter ablation.
+    pub ablation_rollouts: usize,
+    /// Training seeds per policy (success rates are pooled over them).
+    pub seeds: usize,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Optimiser steps per epoch (batches of 256).
+    pub steps_per_epoch: usize,
+    /// FR3 unit-1 pick-and-place demos (unit, rate, payload, Kp, raw,
+    /// ablation and alternatives experiments).
+    pub unit_demos: usize,
+    /// FR3 demos per co-training task.
+    pub cotrain_fr3: usize,
+    /// UR5 demos per co-training task.
+    pub cotrain_ur5: usize,
+    /// The co-training tasks.
+    pub cotrain_tasks: Vec<TaskKind>,
+    /// UR5 sweep demos of the zero-shot experiment.
+    pub zero_shot_ur5: usize,
+    /// Hand-held gripper demos.
+    pub hand: usize,
+    /// FR3 demos co-trained with the hand-held ones.
+    pub hand_fr3: usize,
+    /// FR3 units in the many-unit fleet.
+    pub fleet_units: usize,
+    /// Fleet demos per many-unit task.
+    pub fleet_demos: usize,
+    /// The many-unit tasks.
+    pub many_tasks: Vec<TaskKind>,
+    /// Teleop episodes per replay condition.
+    pub replay_episodes: usize,
+}
+
+impl Preset {
+    /// The default: fewer demos and rollouts, one training seed; under 10
+    /// minutes on 2 cores (release build).
+    pub fn quick() -> Self {
+        Self {
+            name: "quick".into(),
+            rollouts: 20,
+            ablation_rollouts: 20,
+            seeds: 1,
+            epochs: 100,
+            steps_per_epoch: 32,
+            unit_demos: 50,
+            cotrain_fr3: 20,
+            cotrain_ur5: 100,
+            cotrain_tasks: vec![TaskKind::Stack],
+            zero_shot_ur5: 100,
+            hand: 150,
+            hand_fr3: 10,
+            fleet_units: 10,
+            fleet_demos: 60,
+            many_tasks: vec![TaskKind::MarkerToCup],
+            replay_episodes: 5,
+        }
+    }
+
+    /// A tiny preset for tests of the machinery; its numbers mean nothing.
+    pub fn smoke() -> Self {
+        Self {
+            name: "smoke".into(),
+            rollouts: 2,
+            ablation_rollouts: 2,
+            seeds: 1,
+            epochs: 2,
+            steps_per_epoch: 2,
+            unit_demos: 3,
+            cotrain_fr3: 2,
+            cotrain_ur5: 2,
+            cotrain_tasks: vec![TaskKind::Stack],
+            zero_shot_ur5: 2,
+            hand: 2,
+            hand_fr3: 2,
+            fleet_units: 2,
+            fleet_demos: 2,
+            many_tasks: vec![TaskKind::MarkerToCup],
+            replay_episodes: 1,
+        }
+    }
+
+    /// The paper's counts: 50 rollouts per condition (20 for ablations),
+    /// 3 training seeds, the paper's demo counts.
+    pub fn full() -> Self {
+        Self {
+            name: "full".into(),
+            rollouts: 50,
+            ablation_rollouts: 20,
+            seeds: 3,
+            epochs: 200,
+            steps_per_epoch: 32,
+            unit_demos: 50,
+            cotrain_fr3: 20,
+            cotrain_ur5: 250,
+            cotrain_tasks: vec![TaskKind::Stack, TaskKind::MarkerToCup, TaskKind::PnpBowl],
+            zero_shot_ur5: 250,
+            hand: 550,
+            hand_fr3: 10,
+            fleet_units: 20,
+            fleet_demos: 200,
+            many_tasks: vec![TaskKind::MarkerToCup, TaskKind::MarkerFromCup],
+            replay_episodes: 10,
+        }
+    }
+
+    /// `rollouts` per condition instead of the preset's (the ablation's
+    /// count is capped at it).
+    pub fn with_rollouts(mut self, rollouts: usize) -> Self {
+        self.rollouts = rollouts;
+        self.ablation_rollouts = self.ablation_rollouts.min(rollouts);
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counts(p: &Preset) -> [usize; 13] {
+        [
+            p.rollouts,
+            p.ablation_rollouts,
+            p.seeds,
+            p.epochs,
+            p.steps_per_epoch,
+            p.unit_demos,
+            p.cotrain_fr3,
+            p.cotrain_ur5,
+            p.zero_shot_ur5,
+            p.hand,
+            p.fleet_units,
+            p.fleet_demos,
+            p.replay_episodes,
+        ]
+    }
+
+    #[test]
+    fn presets_grow_from_smoke_to_quick_to_full_and_never_count_zero() {
+        let (s, q, f) = (Preset::smoke(), Preset::quick(), Preset::full());
+        assert_eq!([&*s.name, &*q.name, &*f.name], ["smoke", "quick", "full"]);
+        for (small, large) in [(&s, &q), (&q, &f)] {
+            for (a, b) in counts(small).iter().zip(counts(large)) {
+                assert!(*a >= 1 && *a <= b, "{small:?} vs {large:?}");
+            }
+            assert!(small.cotrain_tasks.len() <= large.cotrain_tasks.len());
+            assert!(small.many_tasks.len() <= large.many_tasks.len());
+        }
+        for p in [&s, &q, &f] {
+            assert!(p.ablation_rollouts <= p.rollouts);
+            assert!(!p.cotrain_tasks.is_empty() && !p.many_tasks.is_empty());
+            assert!(p.hand_fr3 >= 1);
+        }
+    }
+
+    #[test]
+    fn the_full_preset_has_the_papers_counts() {
+        let f = Preset::full();
+        assert_eq!((f.rollouts, f.ablation_rollouts, f.seeds), (50, 20, 3));
+        assert_eq!((f.cotrain_fr3, f.cotrain_ur5), (20, 250));
+        assert_eq!(
+            f.many_tasks,
+            [TaskKind::MarkerToCup, TaskKind::MarkerFromCup]
+        );
+    }
+
+    #[test]
+    fn fewer_rollouts_cap_the_ablation() {
+        let p = Preset::full().with_rollouts(5);
+        assert_eq!((p.rollouts, p.ablation_rollouts), (5, 5));
+        let p = Preset::quick().with_rollouts(40);
+        assert_eq!((p.rollouts, p.ablation_rollouts), (40, 20));
+    }
+}

@@ -1,0 +1,214 @@
+//! What `space reproduce` writes to `results.json` (and `space merge` reads
+//! back): one [`Experiment`] per experiment with its table [`Row`]s, its
+//! [`Claim`]s with their verdicts, its plots and every number by name.
+//! `report.md` is rendered from these alone ([`crate::report`]).
+
+use crate::engine::{EvalOutcome, Shard};
+use crate::preset::Preset;
+use serde::{Deserialize, Serialize};
+use space_sim::tasks::rollout::SuccessRate;
+
+/// One line of an experiment's table: the paper's figure beside the
+/// simulated one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// The condition, in words.
+    pub condition: String,
+    /// The paper's figure ("" where the paper reports none).
+    pub paper: String,
+    /// The simulation's.
+    pub sim: String,
+}
+
+/// One claim of the paper and its verdict in simulation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Claim {
+    /// The claim, in words.
+    pub claim: String,
+    /// The rule the verdict follows.
+    pub rule: String,
+    /// What the simulation measured, in the rule's terms.
+    pub measured: String,
+    /// Whether the rule holds.
+    pub reproduced: bool,
+}
+
+/// One experiment's results.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Experiment {
+    /// Its id (`replay`, `calib-traj`, …; see [`crate::experiments::TABLE`]).
+    pub id: String,
+    /// Its title.
+    pub title: String,
+    /// How it was run, in words.
+    pub protocol: String,
+    /// Its table, paper beside simulation.
+    pub rows: Vec<Row>,
+    /// Its claims with their verdicts.
+    pub claims: Vec<Claim>,
+    /// Plot files, relative to the output folder.
+    pub plots: Vec<String>,
+    /// Every number, by name.
+    pub numbers: serde_json::Map<String, serde_json::Value>,
+    /// Wall time of this invocation's share of the experiment, s.
+    pub wall_s: f64,
+}
+
+impl Experiment {
+    /// An experiment with nothing measured yet.
+    pub fn new(id: &str, title: &str, protocol: String) -> Self {
+        Self {
+            id: id.into(),
+            title: title.into(),
+            protocol,
+            rows: vec![],
+            claims: vec![],
+            plots: vec![],
+            numbers: Default::default(),
+            wall_s: 0.0,
+        }
+    }
+
+    /// Record `value` under `key` in [`Experiment::numbers`].
+    pub fn number(&mut self, key: &str, value: impl Serialize) {
+        self.numbers
+            .insert(key.into(), serde_json::to_value(value).unwrap_or_default());
+    }
+}
+
+/// What `reproduce` writes to results.json.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct ReproduceResults {
+    /// The counts every experiment ran with.
+    pub preset: Preset,
+    /// The base seed of everything.
+    pub seed: u64,
+    /// Which shard of the experiments this is (`0/1`: all).
+    pub shard: Shard,
+    /// CPU, cores and OS.
+    pub machine: String,
+    /// The day of the run, `YYYY-MM-DD`.
+    pub date: String,
+    /// Wall time of this invocation, s.
+    pub wall_s: f64,
+    /// The experiments, in report order.
+    pub experiments: Vec<Experiment>,
+}
+
+impl ReproduceResults {
+    /// Every claim of every experiment, in report order.
+    pub fn claims(&self) -> impl Iterator<Item = &Claim> {
+        self.experiments.iter().flat_map(|e| &e.claims)
+    }
+}
+
+/// Success pooled over training seeds, with the per-seed rates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pooled {
+    /// All seeds' rollouts together.
+    pub rate: SuccessRate,
+    /// Each seed's success rate.
+    pub per_seed: Vec<f64>,
+    /// Median completion time of the successes, s.
+    pub median_completion_s: Option<f64>,
+}
+
+impl Pooled {
+    /// Pool one evaluation per training seed.
+    pub fn of(evals: &[EvalOutcome]) -> Self {
+        let all: Vec<_> = evals
+            .iter()
+            .flat_map(|e| e.outcomes.iter().cloned())
+            .collect();
+        Self {
+            rate: SuccessRate::of(&all),
+            per_seed: evals
+                .iter()
+                .map(|e| SuccessRate::of(&e.outcomes).rate)
+                .collect(),
+            median_completion_s: space_sim::tasks::rollout::median_completion_s(&all),
+        }
+    }
+
+    /// The pooled success rate, %.
+    pub fn pct(&self) -> f64 {
+        100.0 * self.rate.rate
+    }
+
+    /// `60 % [39–78] of 20`, with the per-seed rates when there are several.
+    pub fn show(&self) -> String {
+        let r = &self.rate;
+        let seeds = if self.per_seed.len() > 1 {
+            format!(
+                " (seeds {})",
+                self.per_seed
+                    .iter()
+                    .map(|v| format!("{:.0}", 100.0 * v))
+                    .collect::<Vec<_>>()
+                    .join("/")
+            )
+        } else {
+            String::new()
+        };
+        format!(
+            "{:.0} % [{:.0}–{:.0}] of {}{seeds}",
+            100.0 * r.rate,
+            100.0 * r.ci_low,
+            100.0 * r.ci_high,
+            r.trials
+        )
+    }
+
+    /// The median completion time as `12.4 s`, or `-` without successes.
+    pub fn show_completion(&self) -> String {
+        self.median_completion_s
+            .map(|t| format!("{t:.1} s"))
+            .unwrap_or_else(|| "-".into())
+    }
+}
+
+/// The mean of `v` (NaN when empty).
+pub fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        f64::NAN
+    } else {
+        s / n as f64
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A pooled rate of `successes` in `trials` (synthetic numbers).
+    pub(crate) fn pooled(successes: usize, trials: usize, completion: Option<f64>) -> Pooled {
+        let rate = SuccessRate::new(successes, trials);
+        Pooled {
+            rate,
+            per_seed: vec![rate.rate],
+            median_completion_s: completion,
+        }
+    }
+
+    #[test]
+    fn pooled_rates_print_with_their_interval_and_seeds() {
+        let p = pooled(12, 20, Some(9.96));
+        assert_eq!(p.pct(), 60.0);
+        assert!(p.show().starts_with("60 % ["), "{}", p.show());
+        assert!(p.show().ends_with("] of 20"), "{}", p.show());
+        assert_eq!(p.show_completion(), "10.0 s");
+        let two = Pooled {
+            per_seed: vec![0.5, 0.7],
+            ..p
+        };
+        assert!(
+            two.show().ends_with("of 20 (seeds 50/70)"),
+            "{}",
+            two.show()
+        );
+        assert_eq!(pooled(0, 2, None).show_completion(), "-");
+        assert!(mean(std::iter::empty()).is_nan());
+        assert_eq!(mean([1.0, 2.0].into_iter()), 1.5);
+    }
+}
