@@ -113,7 +113,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         preset.seeds = s;
     }
     for o in &args.only {
-        if experiments::spec(o).is_none() {
+        if experiments::by_id(o).is_none() {
             usage!(
                 "unknown experiment `{o}` in --only: use {}",
                 experiments::ids().collect::<Vec<_>>().join(", ")

@@ -4,12 +4,14 @@
 //!   with the paper's figure, how it is measured and how it is shown) and
 //!   its claims (each with its pass rule); the vocabulary is in [`spec`].
 //! - A [`Runner`] runs one experiment by id: the experiment's own code
-//!   makes its datasets and policies (in [`replay`](self) for the tracking
-//!   tests, `transfer` for the cross-embodiment ones, `robustness` for
-//!   rate, payload and gains, `ablation` for the adapter's parts and its
-//!   alternatives), then one function, driven by the table, evaluates
-//!   every rollout condition, and another turns the measurements into the
-//!   experiment's rows, claims, numbers and plot ([`crate::results`]).
+//!   makes its datasets and policies (`experiments/replay.rs` for the
+//!   tracking tests, `transfer.rs` for the cross-embodiment ones,
+//!   `robustness.rs` for rate, payload and gains, `ablation.rs` for the
+//!   adapter's parts and its alternatives), then one function, driven by
+//!   the table, evaluates every rollout condition, and another turns the
+//!   measurements into the experiment's rows, claims, numbers and plot
+//!   ([`crate::results`]). A new experiment is a [`TABLE`] entry and such a
+//!   function.
 //! - Everything expensive goes through the [`Cache`], so a rerun only
 //!   re-renders.
 //!
@@ -65,7 +67,7 @@ pub fn ids() -> impl Iterator<Item = &'static str> {
 }
 
 /// The experiment `id`.
-pub fn spec(id: &str) -> Option<&'static ExperimentSpec> {
+pub fn by_id(id: &str) -> Option<&'static ExperimentSpec> {
     TABLE.iter().find(|e| e.id == id)
 }
 
@@ -135,7 +137,7 @@ impl Runner {
 
     /// Run experiment `id` (see [`ids`]), reusing whatever the cache holds.
     pub fn run(&mut self, id: &str) -> Result<Experiment> {
-        let spec = spec(id).with_context(|| {
+        let spec = by_id(id).with_context(|| {
             format!(
                 "unknown experiment `{id}`: use {}",
                 ids().collect::<Vec<_>>().join(", ")

@@ -12,7 +12,7 @@ use std::collections::{BTreeMap, BTreeSet};
 pub(crate) fn fr3_setting() -> EvalSetting {
     let dir = tempfile::tempdir().unwrap();
     let r = Runner::new(dir.path(), Preset::smoke(), 0, Some(1)).unwrap();
-    let c = spec("unit").unwrap().condition("unit1_space").unwrap();
+    let c = by_id("unit").unwrap().condition("unit1_space").unwrap();
     r.setting(c, TaskKind::PnpBox).unwrap()
 }
 
@@ -46,7 +46,7 @@ fn experiments_are_in_report_order_with_unique_ids() {
         assert!(!e.claims.is_empty(), "{} has no claim", e.id);
         assert!(!e.title.is_empty());
     }
-    assert!(spec("everything").is_none());
+    assert!(by_id("everything").is_none());
 }
 
 #[test]
@@ -237,7 +237,7 @@ fn verdict_rules_on_synthetic_numbers() {
 
 /// A claim of `experiment` as the report renders it, on synthetic numbers.
 fn rendered(experiment: &str, claim: usize, task: Option<TaskKind>) -> crate::results::Claim {
-    let e = spec(experiment).unwrap();
+    let e = by_id(experiment).unwrap();
     let mut values = BTreeMap::new();
     for c in e.conditions {
         for t in [task, Some(TaskKind::Stack)] {
