@@ -281,9 +281,7 @@ mod tests {
 
     #[test]
     fn a_core_error_is_transparent_and_printed_once() {
-        let core = space_core::Error::ArmFault {
-            reason: "joint 3 overheated".into(),
-        };
+        let core = space_core::Error::arm_fault("a control tick", "joint 3 overheated");
         let e = Error::from(core);
         let printed = chain(&e);
         assert_eq!(

@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
 
+pub mod any;
 pub mod arm;
 pub mod controller;
 pub mod diffik_qp;
@@ -14,6 +15,7 @@ pub mod robots;
 pub mod tasks;
 pub mod unit;
 
+pub use any::{AnyArm, AnyArmObs, AnyTaskEnv, RobotKind};
 pub use error::{Error, Result};
 pub use faults::FaultPlan;
 pub use model::{ChainSpec, GripperInertia, NominalModel, RobotModel};

@@ -66,9 +66,8 @@ where
 {
     let home = arm.home();
     calibrate(arm, calib, adapter, rng, |a, _| {
-        a.reset(&home).map_err(|e| space_core::Error::ArmFault {
-            reason: e.to_string(),
-        })
+        a.reset(&home)
+            .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
     })
 }
 
