@@ -115,6 +115,15 @@ impl ValidAdapterParams {
     pub fn get(&self) -> &AdapterParams {
         &self.0
     }
+
+    /// The same parameters with the online update switched off
+    /// ([`UpdateRule::Frozen`], valid whatever the others are).
+    pub fn frozen(self) -> Self {
+        Self(AdapterParams {
+            update: UpdateRule::Frozen,
+            ..self.0
+        })
+    }
 }
 
 impl TryFrom<AdapterParams> for ValidAdapterParams {
@@ -1217,5 +1226,27 @@ mod tests {
         assert!(ActionAdapter::from_json(&bad).is_err());
         let missing = ActionAdapter::load(&dir.path().join("nope.json")).unwrap_err();
         assert!(missing.to_string().contains("nope.json"));
+    }
+
+    #[test]
+    fn frozen_keeps_the_other_validated_settings() {
+        let v = AdapterParams {
+            ridge: 1e-6,
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        let f = v.frozen();
+        assert_eq!(f.get().update, UpdateRule::Frozen);
+        assert_eq!(f.get().ridge, 1e-6);
+        assert_eq!(
+            f,
+            AdapterParams {
+                update: UpdateRule::Frozen,
+                ..*v.get()
+            }
+            .check()
+            .unwrap()
+        );
     }
 }

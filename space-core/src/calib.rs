@@ -20,7 +20,7 @@
 
 use crate::adapter::LeastSquares;
 use crate::interfaces::Arm;
-use crate::{Error, Pose, Result, Vec6};
+use crate::{Error, Pose, RangeSpec, Result, Vec6};
 use nalgebra::{Rotation3, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -38,6 +38,39 @@ pub enum CalibPattern {
     Circle,
     /// A square per trajectory (ablation).
     Square,
+}
+
+impl CalibPattern {
+    /// Every pattern, in [`CalibPattern::NAMES`] order.
+    pub const ALL: [CalibPattern; 3] = [Self::Random, Self::Circle, Self::Square];
+
+    /// The patterns' names (as serialised and on the command line).
+    pub const NAMES: &'static [&'static str] = &["random", "circle", "square"];
+
+    /// The pattern's name, e.g. `"random"`.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::fmt::Display for CalibPattern {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for CalibPattern {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| Error::UnknownName {
+                kind: "calibration pattern",
+                name: s.into(),
+                known: Self::NAMES.join(", "),
+            })
+    }
 }
 
 /// An axis-aligned box in the base frame that the TCP must stay inside.
@@ -71,9 +104,12 @@ impl WorkspaceBox {
 pub struct CalibParams {
     /// Motion pattern. Default: random.
     pub pattern: CalibPattern,
-    /// Number of trajectories M. Default 10.
+    /// Number of trajectories M. Default 10, range
+    /// [`CalibParams::TRAJECTORIES`] = [1, 1000].
     pub trajectories: usize,
-    /// Steps per trajectory K. Default 50.
+    /// Steps per trajectory K. Default 50, range [`CalibParams::STEPS`] =
+    /// [1, 10000]; the pairs M × K (reserved up front) in
+    /// [`CalibParams::PAIRS`] = [1, 1000000].
     pub steps: usize,
     /// Linear step-size range, m. Default [0.002, 0.01].
     pub lin_step: [f64; 2],
@@ -109,8 +145,10 @@ impl Default for CalibParams {
     }
 }
 
-/// [`CalibParams`] that passed [`CalibParams::check`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// [`CalibParams`] that passed [`CalibParams::check`]. Serialises as the
+/// parameters; deserialising checks them again.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "CalibParams", into = "CalibParams")]
 pub struct ValidCalibParams(CalibParams);
 
 impl ValidCalibParams {
@@ -120,20 +158,44 @@ impl ValidCalibParams {
     }
 }
 
+impl Default for ValidCalibParams {
+    /// The paper's parameters ([`CalibParams::default`], valid by construction).
+    fn default() -> Self {
+        Self(CalibParams::default())
+    }
+}
+
+impl TryFrom<CalibParams> for ValidCalibParams {
+    type Error = Error;
+    fn try_from(p: CalibParams) -> Result<Self> {
+        p.check()
+    }
+}
+
+impl From<ValidCalibParams> for CalibParams {
+    fn from(v: ValidCalibParams) -> Self {
+        v.0
+    }
+}
+
 impl CalibParams {
-    /// Validate once: positive counts, ordered positive ranges, `keep` in [0, 1).
+    /// Valid numbers of trajectories M.
+    pub const TRAJECTORIES: RangeSpec<usize> = RangeSpec::new(1, 1000);
+    /// Valid numbers of steps per trajectory K.
+    pub const STEPS: RangeSpec<usize> = RangeSpec::new(1, 10_000);
+    /// Valid numbers of calibration pairs M × K.
+    pub const PAIRS: RangeSpec<usize> = RangeSpec::new(1, 1_000_000);
+
+    /// Validate once: counts in their ranges, ordered positive ranges, `keep` in [0, 1).
     pub fn check(self) -> Result<ValidCalibParams> {
         let bad = |name: &'static str, value: String, reason: &str| Error::InvalidParameter {
             name,
             value,
             reason: reason.into(),
         };
-        if self.trajectories == 0 {
-            return Err(bad("trajectories", "0".into(), "must be >= 1"));
-        }
-        if self.steps == 0 {
-            return Err(bad("steps", "0".into(), "must be >= 1"));
-        }
+        Self::TRAJECTORIES.check("trajectories", self.trajectories)?;
+        Self::STEPS.check("steps", self.steps)?;
+        Self::PAIRS.check("pairs", self.trajectories * self.steps)?;
         if self.redirect_every == 0 {
             return Err(bad("redirect_every", "0".into(), "must be >= 1"));
         }
@@ -409,6 +471,57 @@ mod tests {
     use nalgebra::UnitQuaternion;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn pattern_names_round_trip() {
+        assert_eq!(CalibPattern::ALL.len(), CalibPattern::NAMES.len());
+        for (p, name) in CalibPattern::ALL.into_iter().zip(CalibPattern::NAMES) {
+            assert_eq!(p.to_string(), *name);
+            assert_eq!(name.parse::<CalibPattern>().unwrap(), p);
+            // The serde name is the same.
+            assert_eq!(serde_json::to_value(p).unwrap(), *name);
+        }
+        let e = "zig".parse::<CalibPattern>().unwrap_err().to_string();
+        assert!(
+            e.contains("zig") && e.contains("random, circle, square"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn counts_have_ranges() {
+        let with = |trajectories, steps| CalibParams {
+            trajectories,
+            steps,
+            ..Default::default()
+        };
+        assert!(with(1, 1).check().is_ok());
+        assert!(with(1000, 1000).check().is_ok());
+        assert!(with(100, 10_000).check().is_ok());
+        for (m, k, field, range) in [
+            (0, 50, "trajectories", "[1, 1000]"),
+            (1001, 50, "trajectories", "[1, 1000]"),
+            (usize::MAX, usize::MAX, "trajectories", "[1, 1000]"),
+            (10, 0, "steps", "[1, 10000]"),
+            (10, 10_001, "steps", "[1, 10000]"),
+            (1000, 10_000, "pairs", "[1, 1000000]"),
+        ] {
+            match with(m, k).check() {
+                Err(Error::OutOfRange { name, range: r, .. }) => {
+                    assert_eq!((name, r.as_str()), (field, range), "{m} x {k}");
+                }
+                other => panic!("{m} x {k}: {other:?}"),
+            }
+        }
+        // The validated type serialises as the parameters and checks on the way in.
+        let v = with(12, 34).check().unwrap();
+        let json = serde_json::to_string(&v).unwrap();
+        assert_eq!(json, serde_json::to_string(&with(12, 34)).unwrap());
+        assert_eq!(serde_json::from_str::<ValidCalibParams>(&json).unwrap(), v);
+        let bad = serde_json::to_string(&with(0, 34)).unwrap();
+        assert!(serde_json::from_str::<ValidCalibParams>(&bad).is_err());
+        assert_eq!(ValidCalibParams::default().get(), &CalibParams::default());
+    }
 
     fn start() -> Pose {
         Pose::new(

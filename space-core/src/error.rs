@@ -24,6 +24,26 @@ pub enum Error {
         /// Why it is rejected and what range is allowed.
         reason: String,
     },
+    /// A user-set value is outside its [`RangeSpec`](crate::RangeSpec).
+    #[error("invalid parameter `{name}` = {value}: must be in {range}")]
+    OutOfRange {
+        /// Name of the parameter, as the config field is spelled.
+        name: &'static str,
+        /// The offending value, formatted.
+        value: String,
+        /// The valid range, formatted (e.g. `(0, 100] Hz`).
+        range: String,
+    },
+    /// A name (calibration pattern, compression, ...) that is not one of its type's names.
+    #[error("unknown {kind} `{name}`; known: {known}")]
+    UnknownName {
+        /// What was being named.
+        kind: &'static str,
+        /// The name given.
+        name: String,
+        /// The names that exist, comma-separated.
+        known: String,
+    },
     /// Too few calibration pairs to fit the 6×6 map plus intercept.
     #[error("calibration needs at least {needed} finite (Δp, u) pairs, got {got} ({rejected} non-finite pairs rejected)")]
     TooFewPairs {

@@ -8,6 +8,7 @@ pub mod exec;
 pub mod interfaces;
 pub mod linear_arm;
 pub mod pose;
+pub mod range;
 pub mod relabel;
 pub mod util;
 
@@ -17,6 +18,7 @@ pub use adapter::{
 pub use error::{Error, Result};
 pub use interfaces::{Action, ActionTarget, Arm, ArmTick, CommandLimits, Policy};
 pub use pose::{CartesianDelta, EulerXyz, Pose, RotationConvention};
+pub use range::RangeSpec;
 
 /// A 6-vector `[lin x, y, z, ang x, y, z]` in the base frame: a Cartesian delta
 /// command or a Cartesian state delta in flat form (metres, radians).

@@ -42,7 +42,7 @@ impl LinearArm {
             a,
             c,
             limits: CommandLimits::default(),
-            rate_hz: 15.0,
+            rate_hz: crate::range::DEFAULT_CONTROL_RATE_HZ,
             pose: Self::home(),
             gripper: 0.0,
             ticks: 0,

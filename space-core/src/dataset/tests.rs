@@ -1133,3 +1133,17 @@ fn export_sample() {
     let json = path.with_extension("json");
     std::fs::write(&json, serde_json::to_vec(&eps).unwrap()).unwrap();
 }
+
+#[test]
+fn compression_names_round_trip() {
+    assert_eq!(ChunkCompression::ALL.len(), ChunkCompression::NAMES.len());
+    for (c, name) in ChunkCompression::ALL
+        .into_iter()
+        .zip(ChunkCompression::NAMES)
+    {
+        assert_eq!(c.to_string(), *name);
+        assert_eq!(name.parse::<ChunkCompression>().unwrap(), c);
+        assert_eq!(serde_json::to_value(c).unwrap(), *name);
+    }
+    assert!("rar".parse::<ChunkCompression>().is_err());
+}

@@ -23,7 +23,10 @@ use crate::{Error, Result};
 /// benchmark's 100 × 300 steps) while decompression halves the read rate
 /// (about 2.3 M steps/s uncompressed, 1.2 M with LZ4, 0.9 M with Zstd, on one
 /// core; see `benches/mcap_read.rs`). Every MCAP reader accepts all three.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
 pub enum ChunkCompression {
     /// Uncompressed chunks: fastest to read.
     #[default]
@@ -32,6 +35,39 @@ pub enum ChunkCompression {
     Lz4,
     /// Zstandard (smallest files, slowest to read of the three).
     Zstd,
+}
+
+impl ChunkCompression {
+    /// Every compression, in [`ChunkCompression::NAMES`] order.
+    pub const ALL: [ChunkCompression; 3] = [Self::None, Self::Lz4, Self::Zstd];
+
+    /// The compressions' names (as serialised and on the command line).
+    pub const NAMES: &'static [&'static str] = &["none", "lz4", "zstd"];
+
+    /// The compression's name, e.g. `"lz4"`.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::fmt::Display for ChunkCompression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ChunkCompression {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| Error::UnknownName {
+                kind: "chunk compression",
+                name: s.into(),
+                known: Self::NAMES.join(", "),
+            })
+    }
 }
 
 /// Options for [`DatasetWriter::create_with`].
