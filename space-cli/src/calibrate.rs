@@ -1,8 +1,8 @@
 //! `space calibrate`: run the calibration motion on a simulated robot and
 //! save the fitted Action Adapter.
 
+use crate::flags::{self, typed};
 use crate::sim::{with_arm, RobotArgs};
-use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -19,13 +19,16 @@ pub(crate) struct CalibrateArgs {
     #[command(flatten)]
     robot: RobotArgs,
     /// Calibration motion: random (the paper's), circle or square.
-    #[arg(long, default_value = "random")]
-    pattern: String,
-    /// Trajectories M.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = CalibPattern::Random,
+          value_parser = typed::<CalibPattern>(CalibPattern::NAMES))]
+    pattern: CalibPattern,
+    #[arg(long, default_value_t = CalibParams::default().trajectories,
+          help = flags::help("Trajectories M", &CalibParams::TRAJECTORIES))]
     trajectories: usize,
-    /// Ticks per trajectory K.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = CalibParams::default().steps,
+          help = format!("{}; M × K in {}",
+                         flags::help("Ticks per trajectory K", &CalibParams::STEPS),
+                         CalibParams::PAIRS))]
     steps: usize,
     /// Seed of the calibration motion and the sensor noise.
     #[arg(long, default_value_t = 0)]
@@ -62,22 +65,23 @@ pub(crate) fn spinner(len: u64, what: &str) -> ProgressBar {
 
 pub(crate) fn run(args: &CalibrateArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
-    let pattern = match args.pattern.as_str() {
-        "random" => CalibPattern::Random,
-        "circle" => CalibPattern::Circle,
-        "square" => CalibPattern::Square,
-        other => usage!("unknown --pattern `{other}`: use random, circle or square"),
-    };
     let params = CalibParams {
-        pattern,
+        pattern: args.pattern,
         trajectories: args.trajectories,
         steps: args.steps,
         ..Default::default()
-    };
-    let params = match params.check() {
-        Ok(p) => p,
-        Err(e) => usage!("{e}"),
-    };
+    }
+    .check()
+    .map_err(|e| {
+        flags::usage(
+            e,
+            &[
+                ("trajectories", "--trajectories"),
+                ("steps", "--steps"),
+                ("pairs", "--trajectories × --steps"),
+            ],
+        )
+    })?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let t0 = Instant::now();

@@ -1,6 +1,6 @@
 //! `space demo`: calibration → fit → executors on the scripted linear arm.
 
-use crate::usage;
+use crate::flags;
 use anyhow::{Context, Result};
 use clap::Args;
 use nalgebra::Vector3;
@@ -10,7 +10,7 @@ use space_core::calib::{run_calibration, CalibParams};
 use space_core::dataset::{ControllerInfo, DatasetWriter, Episode, EpisodeMeta, Step};
 use space_core::exec::{ExecMode, ExecParams, Executor};
 use space_core::linear_arm::{GoalPolicy, LinearArm};
-use space_core::{ActionAdapter, AdapterParams, Arm, CartesianDelta, Mat6, Pose, Vec6};
+use space_core::{ActionAdapter, AdapterParams, Arm, CartesianDelta, Mat6, Pose, RangeSpec, Vec6};
 use std::path::PathBuf;
 
 /// Options of `space demo`.
@@ -19,17 +19,15 @@ pub(crate) struct DemoArgs {
     /// Seed for the plant's coupling, the calibration motion and the goals.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Share of each command the arm achieves per tick (0 < alpha <= 2).
-    #[arg(long, default_value_t = 0.55)]
+    #[arg(long, default_value_t = 0.55,
+          help = flags::help("Share of each command the arm achieves per tick", &ALPHA))]
     alpha: f64,
-    /// Payload sag in z per tick, mm.
-    #[arg(long, default_value_t = 1.5)]
+    #[arg(long, default_value_t = 1.5, help = flags::help("Payload sag in z per tick, mm", &SAG_MM))]
     sag_mm: f64,
-    /// Goals (rollouts) per executor.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, help = flags::help("Goals (rollouts) per executor", &GOALS))]
     goals: usize,
-    /// Ticks per rollout (the time limit).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20,
+          help = flags::help("Ticks per rollout (the time limit)", &TICKS))]
     ticks: usize,
     /// Output folder.
     #[arg(long, default_value = "out/demo")]
@@ -38,6 +36,15 @@ pub(crate) struct DemoArgs {
     #[arg(long)]
     json: bool,
 }
+
+/// Valid shares of each command the arm achieves.
+const ALPHA: RangeSpec<f64> = RangeSpec::new(0.0, 2.0).open_below();
+/// Valid sags per tick, mm.
+const SAG_MM: RangeSpec<f64> = RangeSpec::new(-20.0, 20.0).unit("mm");
+/// Valid goal counts.
+const GOALS: RangeSpec<usize> = RangeSpec::new(1, 1000);
+/// Valid rollout lengths, ticks (each rollout's steps are reserved up front).
+const TICKS: RangeSpec<usize> = RangeSpec::new(1, 1000);
 
 #[derive(Debug, Serialize)]
 struct ModeResult {
@@ -73,18 +80,10 @@ fn plant(seed: u64, alpha: f64, sag_mm: f64) -> (Mat6, Vec6) {
 }
 
 pub(crate) fn run(args: &DemoArgs) -> Result<()> {
-    if !(args.alpha > 0.0 && args.alpha <= 2.0) {
-        usage!("--alpha must be in (0, 2], got {}", args.alpha);
-    }
-    if !(args.sag_mm.is_finite() && args.sag_mm.abs() <= 20.0) {
-        usage!(
-            "--sag-mm must be within ±20 mm per tick, got {}",
-            args.sag_mm
-        );
-    }
-    if args.goals == 0 || args.ticks == 0 {
-        usage!("--goals and --ticks must be at least 1");
-    }
+    flags::check("--alpha", &ALPHA, args.alpha)?;
+    flags::check("--sag-mm", &SAG_MM, args.sag_mm)?;
+    flags::check("--goals", &GOALS, args.goals)?;
+    flags::check("--ticks", &TICKS, args.ticks)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let (a, c) = plant(args.seed, args.alpha, args.sag_mm);

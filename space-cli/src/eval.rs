@@ -4,6 +4,7 @@
 
 use crate::calibrate::spinner;
 use crate::exp::{self, EvalOutcome, EvalSetting, ExecutorKind, Shard, SimPolicy};
+use crate::flags::{self, typed};
 use crate::sim::RobotArgs;
 use crate::usage;
 use anyhow::{Context, Result};
@@ -11,7 +12,8 @@ use clap::Args;
 use serde::{Deserialize, Serialize};
 use space_core::calib::{CalibParams, CalibPattern};
 use space_core::exec::ExecParams;
-use space_core::{ActionTarget, AdapterParams, Policy};
+use space_core::range::WORKER_THREADS;
+use space_core::{ActionTarget, Policy, RangeSpec, ValidAdapterParams};
 use space_sim::robots::PlantKind;
 use space_sim::tasks::rollout::{mean_tracking_error_mm, median_completion_s, SuccessRate};
 use space_sim::tasks::{TaskConfig, TaskKind, TaskObs};
@@ -29,33 +31,36 @@ pub(crate) struct EvalArgs {
     #[command(flatten)]
     robot: RobotArgs,
     /// Task; default: the task the policy was trained on.
-    #[arg(long)]
-    task: Option<String>,
-    /// Mass of the task's object, kg (e.g. 0.53 for the payload row); default: the task's.
-    #[arg(long)]
+    #[arg(long, value_parser = typed::<TaskKind>(TaskKind::NAMES))]
+    task: Option<TaskKind>,
+    #[arg(long, help = flags::help(
+        "Mass of the task's object, kg (e.g. 0.53 for the payload row); default: the task's",
+        &TaskConfig::OBJECT_MASS_KG))]
     object_mass_kg: Option<f64>,
-    /// Executor: command, adapter, adapter-offline, adapter-online, raw,
-    /// accumulate or gain-tuned; default: adapter for a Δp policy, command
-    /// for a command policy.
-    #[arg(long)]
-    executor: Option<String>,
-    /// Rollouts (rollout i: evaluation layout i mod 10, seed + i).
-    #[arg(long, default_value_t = 20)]
+    /// Executor; default: adapter for a Δp policy, command for a command policy.
+    #[arg(long, value_parser = typed::<ExecutorKind>(ExecutorKind::NAMES))]
+    executor: Option<ExecutorKind>,
+    #[arg(long, default_value_t = 20, help = flags::help(
+        "Rollouts (rollout i: evaluation layout i mod 10, seed + i)", &ROLLOUTS))]
     rollouts: usize,
     /// Seed of rollout 0.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Actions executed from each chunk before re-planning.
+    /// Actions executed from each chunk before re-planning (1 to the
+    /// policy's chunk length).
     #[arg(long, default_value_t = 4)]
     execute: usize,
     /// Calibration motion: random (the paper's), circle or square.
-    #[arg(long, default_value = "random")]
-    calib_pattern: String,
-    /// Calibration trajectories M.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = CalibPattern::Random,
+          value_parser = typed::<CalibPattern>(CalibPattern::NAMES))]
+    calib_pattern: CalibPattern,
+    #[arg(long, default_value_t = CalibParams::default().trajectories,
+          help = flags::help("Calibration trajectories M", &CalibParams::TRAJECTORIES))]
     calib_trajectories: usize,
-    /// Ticks per calibration trajectory K.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = CalibParams::default().steps,
+          help = format!("{}; M × K in {}",
+                         flags::help("Ticks per calibration trajectory K", &CalibParams::STEPS),
+                         CalibParams::PAIRS))]
     calib_steps: usize,
     /// Seed of the calibration motion.
     #[arg(long, default_value_t = 0)]
@@ -74,10 +79,9 @@ pub(crate) struct EvalArgs {
     /// Faults to inject into every rollout: none, standard (all of them),
     /// dropout, latency, torque, slip (one part of the standard mix), or a
     /// TOML file with a `FaultPlan` (see `space_sim::faults`).
-    #[arg(long, default_value = "none")]
-    faults: String,
-    /// Worker threads; default: all cores.
-    #[arg(long)]
+    #[arg(long, default_value = "none", value_parser = FaultsParser)]
+    faults: FaultsArg,
+    #[arg(long, help = flags::help("Worker threads; default: all cores", &WORKER_THREADS))]
     threads: Option<usize>,
     /// Run only shard i of n (interleaved rollouts), e.g. `0/4`; combine with `space merge`.
     #[arg(long)]
@@ -190,31 +194,136 @@ pub(crate) struct EvalResults {
     pub(crate) eval: EvalOutcome,
 }
 
-/// `--faults`: a named plan or a TOML file.
-pub(crate) fn parse_faults(s: &str) -> Result<FaultPlan> {
-    let all = FaultPlan::standard();
-    let none = FaultPlan::default();
-    let plan = match s {
-        "none" => none,
-        "standard" | "all" => all,
-        "dropout" => FaultPlan {
-            dropout_prob: all.dropout_prob,
-            dropout: all.dropout,
-            ..none
-        },
-        "latency" => FaultPlan {
-            latency_spike: all.latency_spike,
-            ..none
-        },
-        "torque" => FaultPlan {
-            torque_limit: all.torque_limit,
-            ..none
-        },
-        "slip" => FaultPlan {
-            grasp_slip_after_s: all.grasp_slip_after_s,
-            ..none
-        },
-        path if path.ends_with(".toml") => {
+/// Valid numbers of rollouts per evaluation (`eval --rollouts`, and per
+/// condition `reproduce --rollouts`).
+pub(crate) const ROLLOUTS: RangeSpec<usize> = RangeSpec::new(1, 10_000);
+
+/// The named fault plans of `--faults`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum FaultPreset {
+    // (Plain comments: doc comments would become per-value help and turn
+    // `eval --help` into its long layout.)
+    // No faults.
+    None,
+    // All of them (`FaultPlan::standard`).
+    #[value(alias = "all")]
+    Standard,
+    // Only the standard mix's sensor dropouts.
+    Dropout,
+    // Only its latency spikes.
+    Latency,
+    // Only its torque limit.
+    Torque,
+    // Only its grasp slip.
+    Slip,
+}
+
+impl FaultPreset {
+    /// The plan.
+    pub(crate) fn plan(self) -> FaultPlan {
+        let all = FaultPlan::standard();
+        let none = FaultPlan::default();
+        match self {
+            Self::None => none,
+            Self::Standard => all,
+            Self::Dropout => FaultPlan {
+                dropout_prob: all.dropout_prob,
+                dropout: all.dropout,
+                ..none
+            },
+            Self::Latency => FaultPlan {
+                latency_spike: all.latency_spike,
+                ..none
+            },
+            Self::Torque => FaultPlan {
+                torque_limit: all.torque_limit,
+                ..none
+            },
+            Self::Slip => FaultPlan {
+                grasp_slip_after_s: all.grasp_slip_after_s,
+                ..none
+            },
+        }
+    }
+}
+
+/// `--faults`: a named plan or a TOML file (serialised as given).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum FaultsArg {
+    /// A named plan.
+    Preset(FaultPreset),
+    /// A `.toml` file holding a `FaultPlan`.
+    File(String),
+}
+
+impl std::fmt::Display for FaultsArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use clap::ValueEnum;
+        match self {
+            Self::Preset(p) => match p.to_possible_value() {
+                Some(v) => f.write_str(v.get_name()),
+                None => Ok(()),
+            },
+            Self::File(path) => f.write_str(path),
+        }
+    }
+}
+
+impl Serialize for FaultsArg {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// Parses `--faults`: the preset names (listed in `--help`) or a `.toml` path.
+#[derive(Clone, Copy, Debug)]
+struct FaultsParser;
+
+impl FaultsParser {
+    fn values() -> impl Iterator<Item = clap::builder::PossibleValue> {
+        use clap::ValueEnum;
+        FaultPreset::value_variants()
+            .iter()
+            .filter_map(ValueEnum::to_possible_value)
+            .chain([clap::builder::PossibleValue::new("FILE.toml")])
+    }
+}
+
+impl clap::builder::TypedValueParser for FaultsParser {
+    type Value = FaultsArg;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> std::result::Result<FaultsArg, clap::Error> {
+        use clap::ValueEnum;
+        let text = value.to_string_lossy();
+        if text.ends_with(".toml") {
+            return Ok(FaultsArg::File(text.into_owned()));
+        }
+        match FaultPreset::from_str(&text, false) {
+            Ok(p) => Ok(FaultsArg::Preset(p)),
+            // clap's own "invalid value" error, listing the values.
+            Err(_) => clap::builder::PossibleValuesParser::new(Self::values())
+                .parse_ref(cmd, arg, value)
+                .map(FaultsArg::File),
+        }
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(Self::values()))
+    }
+}
+
+/// `--faults`: the named plan or the plan in the TOML file, checked.
+pub(crate) fn parse_faults(arg: &FaultsArg) -> Result<FaultPlan> {
+    let plan = match arg {
+        FaultsArg::Preset(p) => p.plan(),
+        FaultsArg::File(path) => {
             let text = match std::fs::read_to_string(path) {
                 Ok(t) => t,
                 Err(e) => usage!("--faults {path}: {e}"),
@@ -227,23 +336,11 @@ pub(crate) fn parse_faults(s: &str) -> Result<FaultPlan> {
                 ),
             }
         }
-        other => usage!(
-            "unknown --faults `{other}`: use none, standard, dropout, latency, torque, slip or a .toml file"
-        ),
     };
     if let Err(e) = plan.check() {
         usage!("--faults: {e}");
     }
     Ok(plan)
-}
-
-pub(crate) fn parse_calib_pattern(s: &str) -> Result<CalibPattern> {
-    Ok(match s {
-        "random" => CalibPattern::Random,
-        "circle" => CalibPattern::Circle,
-        "square" => CalibPattern::Square,
-        other => usage!("unknown calibration pattern `{other}`: use random, circle or square"),
-    })
 }
 
 /// The task a policy was trained on, when its sources name exactly one.
@@ -257,9 +354,10 @@ fn trained_task(policy: &SimPolicy) -> Option<String> {
 
 pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let n = match threads {
-        Some(0) => usage!("--threads must be at least 1"),
-        Some(n) => n,
-        None => std::thread::available_parallelism().map_or(2, |n| n.get()),
+        Some(n) => flags::check("--threads", &WORKER_THREADS, n)?,
+        None => std::thread::available_parallelism()
+            .map_or(2, |n| n.get())
+            .min(WORKER_THREADS.max),
     };
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
@@ -271,11 +369,9 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
     // Checks that need nothing but the flags come first: a bad flag is
     // reported before any checkpoint is read.
     let faults = parse_faults(&args.faults)?;
-    if args.rollouts == 0 {
-        usage!("--rollouts must be at least 1");
-    }
-    if args.threads == Some(0) {
-        usage!("--threads must be at least 1");
+    flags::check("--rollouts", &ROLLOUTS, args.rollouts)?;
+    if let Some(n) = args.threads {
+        flags::check("--threads", &WORKER_THREADS, n)?;
     }
     if args.execute == 0 {
         usage!("--execute must be at least 1");
@@ -291,34 +387,31 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         usage!("--continuous runs the rollouts in sequence and cannot be sharded");
     }
     let calib = CalibParams {
-        pattern: parse_calib_pattern(&args.calib_pattern)?,
+        pattern: args.calib_pattern,
         trajectories: args.calib_trajectories,
         steps: args.calib_steps,
         ..Default::default()
-    };
-    if let Err(e) = calib.check() {
-        usage!("calibration: {e}");
     }
-    if let Some(m) = args.object_mass_kg {
-        if !(m.is_finite() && m > 0.0 && m <= 5.0) {
-            usage!("--object-mass-kg must be in (0, 5], got {m}");
-        }
+    .check()
+    .map_err(|e| {
+        flags::usage(
+            e,
+            &[
+                ("trajectories", "--calib-trajectories"),
+                ("steps", "--calib-steps"),
+                ("pairs", "--calib-trajectories × --calib-steps"),
+            ],
+        )
+    })?;
+    TaskConfig {
+        object_mass: args.object_mass_kg,
+        ..Default::default()
     }
-    let executor_flag = match &args.executor {
-        Some(e) => match ExecutorKind::parse(e) {
-            Some(k) => Some(k),
-            None => usage!("unknown --executor `{e}`: use {}", ExecutorKind::NAMES),
-        },
-        None => None,
-    };
+    .check()
+    .map_err(|e| flags::usage(e, &[("object_mass", "--object-mass-kg")]))?;
     let (robot, arm) = args.robot.spec(args.seed)?;
     if arm.plant != PlantKind::Rapier {
         usage!("--plant nominal has no objects to manipulate: tasks need --plant rapier");
-    }
-    if let Some(t) = &args.task {
-        if let Err(e) = TaskKind::parse(t) {
-            usage!("--task: {e}");
-        }
     }
     if !args.model.join("model.json").exists() {
         usage!(
@@ -327,19 +420,18 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         );
     }
     let policy = SimPolicy::load(&args.model)?;
-    let task_name = match (&args.task, trained_task(&policy)) {
-        (Some(t), _) => t.clone(),
-        (None, Some(t)) => t,
+    let kind = match (args.task, trained_task(&policy)) {
+        (Some(t), _) => t,
+        (None, Some(t)) => match t.parse::<TaskKind>() {
+            Ok(k) => k,
+            Err(e) => usage!("--task: the policy's {e}"),
+        },
         (None, None) => {
             usage!("the policy was trained on several tasks (or none is recorded): pass --task")
         }
     };
-    let kind = match TaskKind::parse(&task_name) {
-        Ok(k) => k,
-        Err(e) => usage!("--task: {e}"),
-    };
     let target = Policy::<TaskObs>::target(&policy);
-    let executor = match executor_flag {
+    let executor = match args.executor {
         Some(k) => k,
         None => match target {
             ActionTarget::Command => ExecutorKind::Command,
@@ -402,7 +494,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<()> {
         exec,
         calib,
         calib_seed: args.calib_seed,
-        adapter: AdapterParams::default(),
+        adapter: ValidAdapterParams::default(),
         rollouts: args.rollouts,
         seed: args.seed,
         continuous: args.continuous,

@@ -7,10 +7,10 @@ use anyhow::{Context, Result};
 use rand::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use space_core::calib::{CalibParams, CalibrationData};
+use space_core::calib::{CalibrationData, ValidCalibParams};
 use space_core::exec::{ExecMode, ExecParams, Executor};
 use space_core::{
-    Action, ActionAdapter, ActionTarget, AdapterParams, Arm, Policy, RotationConvention, UpdateRule,
+    Action, ActionAdapter, ActionTarget, Arm, Policy, RotationConvention, ValidAdapterParams,
 };
 use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
@@ -47,8 +47,8 @@ impl SimEnv {
     /// The calibration motion from the arm's home pose, and the adapter fit.
     pub(crate) fn calibrate(
         &mut self,
-        calib: &CalibParams,
-        adapter: &AdapterParams,
+        calib: &ValidCalibParams,
+        adapter: ValidAdapterParams,
         seed: u64,
     ) -> Result<(ActionAdapter, CalibrationData)> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -214,8 +214,15 @@ pub(crate) enum ExecutorKind {
 }
 
 impl ExecutorKind {
-    pub(crate) const NAMES: &'static str =
-        "command, adapter, adapter-offline, adapter-online, raw, accumulate, gain-tuned";
+    pub(crate) const NAMES: &'static [&'static str] = &[
+        "command",
+        "adapter",
+        "adapter-offline",
+        "adapter-online",
+        "raw",
+        "accumulate",
+        "gain-tuned",
+    ];
 
     pub(crate) fn parse(s: &str) -> Option<Self> {
         Some(match s {
@@ -252,6 +259,23 @@ impl ExecutorKind {
     }
 }
 
+impl std::fmt::Display for ExecutorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ExecutorKind {
+    type Err = space_core::Error;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Self::parse(s).ok_or_else(|| space_core::Error::UnknownName {
+            kind: "executor",
+            name: s.into(),
+            known: Self::NAMES.join(", "),
+        })
+    }
+}
+
 /// One evaluation condition: where, what task, which executor, how many.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct EvalSetting {
@@ -260,9 +284,9 @@ pub(crate) struct EvalSetting {
     pub(crate) task: TaskConfig,
     pub(crate) executor: ExecutorKind,
     pub(crate) exec: ExecParams,
-    pub(crate) calib: CalibParams,
+    pub(crate) calib: ValidCalibParams,
     pub(crate) calib_seed: u64,
-    pub(crate) adapter: AdapterParams,
+    pub(crate) adapter: ValidAdapterParams,
     /// Rollouts in the whole evaluation (all shards).
     pub(crate) rollouts: usize,
     /// Seed of rollout 0 (rollout i uses seed + i and layout i mod 10).
@@ -344,10 +368,10 @@ impl Shard {
 pub(crate) const GAIN_GRID_KP: [f64; 4] = [2.0, 4.0, 6.0, 8.0];
 pub(crate) const GAIN_GRID_KD: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
 
-fn adapter_params(setting: &EvalSetting) -> AdapterParams {
+fn adapter_params(setting: &EvalSetting) -> ValidAdapterParams {
     let mut p = setting.adapter;
     if setting.executor == ExecutorKind::AdapterOffline {
-        p.update = UpdateRule::Frozen;
+        p = p.frozen();
     }
     p
 }
@@ -361,7 +385,7 @@ pub(crate) fn prepare(
     let params = adapter_params(setting);
     match setting.executor {
         ExecutorKind::AdapterOnline => Ok((
-            Some(ActionAdapter::identity(params.check()?)),
+            Some(ActionAdapter::identity(params)),
             setting.arm.clone(),
             None,
         )),
@@ -372,7 +396,7 @@ pub(crate) fn prepare(
                 .unwrap_or(std::path::Path::new(""));
             let saved = ActionAdapter::load(path)
                 .with_context(|| format!("cannot load the adapter {}", path.display()))?;
-            let adapter = ActionAdapter::new(*saved.w0(), *saved.b0(), params.check()?);
+            let adapter = ActionAdapter::new(*saved.w0(), *saved.b0(), params);
             let summary = CalibSummary {
                 w0_diag: std::array::from_fn(|i| adapter.w0()[(i, i)]),
                 b0: std::array::from_fn(|i| adapter.b0()[i]),
@@ -382,7 +406,7 @@ pub(crate) fn prepare(
         }
         ExecutorKind::Adapter | ExecutorKind::AdapterOffline => {
             let mut env = SimEnv::new(setting.robot, &task, &setting.arm)?;
-            let (adapter, _) = env.calibrate(&setting.calib, &params, setting.calib_seed)?;
+            let (adapter, _) = env.calibrate(&setting.calib, params, setting.calib_seed)?;
             let summary = CalibSummary {
                 w0_diag: std::array::from_fn(|i| adapter.w0()[(i, i)]),
                 b0: std::array::from_fn(|i| adapter.b0()[i]),
@@ -393,7 +417,7 @@ pub(crate) fn prepare(
         ExecutorKind::GainTuned => {
             // The calibration data on the deployed gains is the reference.
             let mut env = SimEnv::new(setting.robot, &task, &setting.arm)?;
-            let (_, data) = env.calibrate(&setting.calib, &params, setting.calib_seed)?;
+            let (_, data) = env.calibrate(&setting.calib, params, setting.calib_seed)?;
             let grid: Vec<(f64, f64)> = GAIN_GRID_KP
                 .iter()
                 .flat_map(|&kp| GAIN_GRID_KD.iter().map(move |&kd| (kp, kd)))

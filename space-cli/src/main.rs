@@ -16,6 +16,7 @@ mod config;
 mod demo;
 mod eval;
 mod exp;
+mod flags;
 mod merge;
 mod plot;
 mod record;

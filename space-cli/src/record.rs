@@ -3,12 +3,14 @@
 //! or with the hand-held gripper, written to MCAP.
 
 use crate::exp::Shard;
-use crate::sim::RobotArgs;
+use crate::flags::{self, typed};
+use crate::sim::{Robot, RobotArgs, RobotFlag, ARM_FLAGS};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 use space_core::dataset::{ChunkCompression, DatasetWriter, WriterOptions};
+use space_core::range::WORKER_THREADS;
 use space_sim::robots::PlantKind;
 use space_sim::tasks::record::{record, Fleet, LayoutMode, RecordConfig, RecordStats, Source};
 use space_sim::tasks::{TaskConfig, TaskKind};
@@ -18,29 +20,30 @@ use std::time::Duration;
 /// Options of `space record`.
 #[derive(Debug, Args, Serialize)]
 pub(crate) struct RecordArgs {
-    /// Task: pnp-box, stack, sweep, marker-to-cup, marker-from-cup, pnp-bowl.
-    #[arg(long, default_value = "pnp-box")]
-    task: String,
+    /// Task.
+    #[arg(long, default_value_t = TaskKind::PnpBox, value_parser = typed::<TaskKind>(TaskKind::NAMES))]
+    task: TaskKind,
     /// The recording robot (`--robot hand` records with the hand-held gripper).
     #[command(flatten)]
     robot: RobotArgs,
-    /// Mass of the task's object, kg; default: the task's.
-    #[arg(long)]
+    #[arg(long, help = flags::help("Mass of the task's object, kg; default: the task's",
+                                   &TaskConfig::OBJECT_MASS_KG))]
     object_mass_kg: Option<f64>,
-    /// Successful episodes to keep.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10,
+          help = flags::help("Successful episodes to keep", &RecordConfig::EPISODES))]
     episodes: usize,
     /// Seed of attempt 0 (attempt i uses seed + i: layout, sensor noise).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Layouts: random (training) or eval (the fixed evaluation layouts).
-    #[arg(long, default_value = "random")]
-    layouts: String,
-    /// Record on a seeded fleet of this many units around --unit instead of one unit.
-    #[arg(long)]
+    #[arg(long, default_value_t = LayoutMode::Random, value_parser = typed::<LayoutMode>(LayoutMode::NAMES))]
+    layouts: LayoutMode,
+    #[arg(long, help = flags::help(
+        "Record on a seeded fleet of this many units around --unit instead of one unit",
+        &Fleet::UNITS))]
     fleet: Option<usize>,
-    /// Unit-to-unit spread of the fleet (see HardwareUnit::sample).
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = Fleet::default().spread, help = flags::help(
+        "Unit-to-unit spread of the fleet (see HardwareUnit::sample)", &Fleet::SPREAD))]
     fleet_spread: f64,
     /// Seed of the fleet.
     #[arg(long, default_value_t = 0)]
@@ -48,15 +51,15 @@ pub(crate) struct RecordArgs {
     /// Keep failed episodes (flagged success = false) instead of replacing them.
     #[arg(long)]
     keep_failures: bool,
-    /// Worker threads; default: all cores.
-    #[arg(long)]
+    #[arg(long, help = flags::help("Worker threads; default: all cores", &WORKER_THREADS))]
     threads: Option<usize>,
     /// Record only shard i of n of the episodes, e.g. `0/4`; combine with `space merge`.
     #[arg(long)]
     shard: Option<String>,
     /// MCAP chunk compression: none (fastest to read), lz4 or zstd (smallest).
-    #[arg(long, default_value = "none")]
-    compression: String,
+    #[arg(long, default_value_t = ChunkCompression::None,
+          value_parser = typed::<ChunkCompression>(ChunkCompression::NAMES))]
+    compression: ChunkCompression,
     /// Output folder: episodes.mcap and results.json.
     #[arg(long, default_value = "out/record")]
     out: PathBuf,
@@ -86,11 +89,8 @@ pub(crate) fn dataset_path(p: &Path) -> PathBuf {
 }
 
 pub(crate) fn run(args: &RecordArgs) -> Result<()> {
-    let kind = match TaskKind::parse(&args.task) {
-        Ok(k) => k,
-        Err(e) => usage!("--task: {e}"),
-    };
-    let hand = args.robot.robot == "hand";
+    let kind = args.task;
+    let hand = args.robot.robot == RobotFlag::Hand;
     let mut robot_args = args.robot.clone();
     if hand {
         if robot_args.unit.is_some()
@@ -103,7 +103,7 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
                 "--robot hand has no unit, controller, gains, payload or fleet: drop those flags"
             );
         }
-        robot_args.robot = "fr3".into();
+        robot_args.robot = RobotFlag::Model(Robot::Fr3);
     }
     let (robot, mut arm) = robot_args.spec(args.seed)?;
     if arm.plant != PlantKind::Rapier {
@@ -114,43 +114,15 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
         Source::HandHeld
     } else {
         match robot {
-            crate::sim::Robot::Fr3 => Source::Fr3,
-            crate::sim::Robot::Ur5 => Source::Ur5,
+            Robot::Fr3 => Source::Fr3,
+            Robot::Ur5 => Source::Ur5,
         }
     };
-    let layouts = match args.layouts.as_str() {
-        "random" => LayoutMode::Random,
-        "eval" => LayoutMode::Eval,
-        other => usage!("unknown --layouts `{other}`: use random or eval"),
-    };
-    if args.episodes == 0 {
-        usage!("--episodes must be at least 1");
-    }
-    let compression = match args.compression.as_str() {
-        "none" => ChunkCompression::None,
-        "lz4" => ChunkCompression::Lz4,
-        "zstd" => ChunkCompression::Zstd,
-        other => usage!("unknown --compression `{other}`: use none, lz4 or zstd"),
-    };
-    if let Some(m) = args.object_mass_kg {
-        if !(m.is_finite() && m > 0.0 && m <= 5.0) {
-            usage!("--object-mass-kg must be in (0, 5], got {m}");
-        }
-    }
-    if !(args.fleet_spread.is_finite() && (0.0..=1.0).contains(&args.fleet_spread)) {
-        usage!(
-            "--fleet-spread must be in [0, 1], got {}",
-            args.fleet_spread
-        );
-    }
-    let fleet = match args.fleet {
-        Some(0) => usage!("--fleet needs at least one unit"),
-        Some(units) => Some(Fleet {
-            units,
-            spread: args.fleet_spread,
-            seed: args.fleet_seed,
-        }),
-        None => None,
+    // The spread is checked with or without --fleet.
+    let fleet = Fleet {
+        units: args.fleet.unwrap_or(Fleet::default().units),
+        spread: args.fleet_spread,
+        seed: args.fleet_seed,
     };
     let shard = match &args.shard {
         Some(s) => match Shard::parse(s) {
@@ -160,15 +132,44 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
         None => Shard::default(),
     };
     let threads = match args.threads {
-        Some(0) => usage!("--threads must be at least 1"),
         Some(n) => n,
-        None => std::thread::available_parallelism().map_or(2, |n| n.get()),
+        None => std::thread::available_parallelism()
+            .map_or(2, |n| n.get())
+            .min(WORKER_THREADS.max),
     };
+    let flag_names = [
+        ARM_FLAGS,
+        &[
+            ("object_mass", "--object-mass-kg"),
+            ("episodes", "--episodes"),
+            ("threads", "--threads"),
+            ("fleet.units", "--fleet"),
+            ("fleet.spread", "--fleet-spread"),
+        ],
+    ]
+    .concat();
+    let mut config = RecordConfig {
+        task: TaskConfig {
+            object_mass: args.object_mass_kg,
+            ..TaskConfig::new(kind)
+        },
+        source,
+        arm,
+        episodes: args.episodes,
+        seed: args.seed,
+        layouts: args.layouts,
+        fleet: Some(fleet),
+        keep_failures: args.keep_failures,
+        threads,
+        ..Default::default()
+    };
+    config.check().map_err(|e| flags::usage(e, &flag_names))?;
+    config.fleet = args.fleet.map(|_| fleet);
     // Shard k keeps episodes [start, end) and draws its attempts from a
     // seed range no other shard touches (each recording needs at most
-    // 3 N + 10 attempts).
-    let start = args.episodes * shard.index / shard.count;
-    let end = args.episodes * (shard.index + 1) / shard.count;
+    // 3 N + 10 attempts). In u128: no shard count overflows.
+    let part = |k: usize| (args.episodes as u128 * k as u128 / shard.count as u128) as usize;
+    let (start, end) = (part(shard.index), part(shard.index + 1));
     if start == end {
         usage!(
             "--shard {}/{}: {} episodes leave this shard empty",
@@ -178,22 +179,11 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
         );
     }
     let span = (3 * args.episodes + 10) as u64;
-    let config = RecordConfig {
-        task: TaskConfig {
-            object_mass: args.object_mass_kg,
-            ..TaskConfig::new(kind)
-        },
-        source,
-        arm,
-        episodes: end - start,
-        seed: args.seed.wrapping_add(shard.index as u64 * span),
-        layouts,
-        fleet,
-        keep_failures: args.keep_failures,
-        threads,
-        first_episode_id: start as u64,
-        ..Default::default()
-    };
+    config.episodes = end - start;
+    config.seed = args
+        .seed
+        .wrapping_add((shard.index as u64).wrapping_mul(span));
+    config.first_episode_id = start as u64;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let pb = indicatif::ProgressBar::new_spinner();
@@ -201,9 +191,9 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
         "recording {} {} episodes of {}",
         end - start,
         if hand {
-            "hand-held"
+            "hand-held".to_string()
         } else {
-            args.robot.robot.as_str()
+            args.robot.robot.to_string()
         },
         kind
     ));
@@ -221,7 +211,12 @@ pub(crate) fn run(args: &RecordArgs) -> Result<()> {
         );
     }
     let dataset = args.out.join("episodes.mcap");
-    let mut writer = DatasetWriter::create_with(&dataset, WriterOptions { compression })?;
+    let mut writer = DatasetWriter::create_with(
+        &dataset,
+        WriterOptions {
+            compression: args.compression,
+        },
+    )?;
     for e in &episodes {
         writer.write_episode(e)?;
     }

@@ -3,6 +3,7 @@
 //! state deltas through a freshly calibrated adapter.
 
 use crate::calibrate::spinner;
+use crate::flags;
 use crate::sim::{with_arm, Robot, RobotArgs};
 use crate::usage;
 use anyhow::{Context, Result};
@@ -11,9 +12,10 @@ use rand::SeedableRng;
 use serde::Serialize;
 use space_core::calib::CalibParams;
 use space_core::dataset::{read_episodes, write_episodes, Episode, EpisodeMeta};
-use space_core::AdapterParams;
+use space_core::{RangeSpec, ValidAdapterParams};
 use space_sim::replay::{self, ReplayError, TeleopParams};
 use space_sim::robots::ArmSpec;
+use space_sim::unit::UnitPreset;
 use space_sim::HardwareUnit;
 use std::path::PathBuf;
 
@@ -23,17 +25,17 @@ pub(crate) struct ReplayArgs {
     /// The deployed robot (replays run here).
     #[command(flatten)]
     robot: RobotArgs,
-    /// Recording robot as `robot:unit` (e.g. `ur5:ur5-unit-1`), used unless --dataset is given.
+    /// Recording robot as `robot:unit` (robot fr3 or ur5, unit a hardware
+    /// unit preset of it; e.g. `ur5:ur5-unit-1`), used unless --dataset is given.
     #[arg(long, default_value = "fr3:fr3-unit-1")]
-    from: String,
+    from: FromArg,
     /// Replay these recorded episodes (MCAP) instead of recording new ones.
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// Episodes to record.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, help = flags::help("Episodes to record", &EPISODES))]
     episodes: usize,
-    /// Waypoints per recorded episode.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5,
+          help = flags::help("Waypoints per recorded episode", &WAYPOINTS))]
     waypoints: usize,
     /// Seed (waypoints, calibration, sensor noise).
     #[arg(long, default_value_t = 0)]
@@ -62,25 +64,59 @@ struct ReplayResults<'a> {
     episodes: Vec<EpisodeResult>,
 }
 
-fn parse_from(from: &str) -> Result<(Robot, HardwareUnit)> {
-    let (robot, unit) = from.split_once(':').unwrap_or((from, ""));
-    let robot = match robot {
-        "fr3" => Robot::Fr3,
-        "ur5" => Robot::Ur5,
-        other => usage!("--from: unknown robot `{other}`: use fr3:<unit> or ur5:<unit>"),
-    };
-    let unit = if unit.is_empty() {
-        match robot {
-            Robot::Fr3 => HardwareUnit::fr3_unit_1(),
-            Robot::Ur5 => HardwareUnit::ur5_unit_1(),
+/// Valid numbers of recorded teleoperation episodes.
+const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 1000);
+/// Valid numbers of waypoints per episode (drawn up front).
+const WAYPOINTS: RangeSpec<usize> = RangeSpec::new(1, 1000);
+
+/// `--from robot[:unit]`: the recording robot and unit (default: its unit 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct FromArg {
+    robot: Robot,
+    unit: Option<UnitPreset>,
+}
+
+impl std::str::FromStr for FromArg {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let (robot, unit) = s.split_once(':').unwrap_or((s, ""));
+        let robot: Robot = robot
+            .parse()
+            .map_err(|e| format!("{e} (use ROBOT[:UNIT], e.g. ur5:ur5-unit-1)"))?;
+        let unit = if unit.is_empty() {
+            None
+        } else {
+            let u: UnitPreset = unit.parse().map_err(|e| format!("{e}"))?;
+            if !u.fits(robot) {
+                return Err(format!("{u} is not a unit of the {robot}"));
+            }
+            Some(u)
+        };
+        Ok(Self { robot, unit })
+    }
+}
+
+impl std::fmt::Display for FromArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.unit {
+            Some(u) => write!(f, "{}:{u}", self.robot),
+            None => write!(f, "{}", self.robot),
         }
-    } else {
-        match HardwareUnit::preset(unit) {
-            Ok(u) => u,
-            Err(e) => usage!("--from: {e}"),
-        }
-    };
-    Ok((robot, unit))
+    }
+}
+
+impl Serialize for FromArg {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl FromArg {
+    /// The robot and its unit.
+    fn resolve(self) -> (Robot, HardwareUnit) {
+        let unit = self.unit.unwrap_or(self.robot.default_unit());
+        (self.robot, unit.unit())
+    }
 }
 
 /// Record `n` teleoperated waypoint episodes on `robot` / `unit`.
@@ -95,12 +131,10 @@ pub(crate) fn record_teleop_episodes(
     rng: &mut rand_chacha::ChaCha8Rng,
     progress: &dyn Fn(),
 ) -> Result<Vec<Episode>> {
-    let src_spec = ArmSpec {
-        unit: Some(unit.clone()),
-        seed: seed.wrapping_add(1),
-        plant,
-        ..Default::default()
-    };
+    let src_spec = ArmSpec::default()
+        .with_unit(unit.clone())
+        .with_seed(seed.wrapping_add(1))
+        .with_plant(plant);
     let mut eps = Vec::new();
     with_arm!(robot, &src_spec, |arm, home| {
         for i in 0..n {
@@ -137,13 +171,19 @@ pub(crate) fn replay_on(
     rng: &mut rand_chacha::ChaCha8Rng,
     progress: &dyn Fn(),
 ) -> Result<(Vec<EpisodeResult>, space_core::ActionAdapter)> {
+    let calib = calib.check()?;
     Ok(with_arm!(robot, spec, |arm, home| {
-        let (mut adapter, _) =
-            replay::calibrate(&mut arm, calib, &AdapterParams::default(), rng, |a, _| {
+        let (mut adapter, _) = replay::calibrate(
+            &mut arm,
+            &calib,
+            ValidAdapterParams::default(),
+            rng,
+            |a, _| {
                 a.reset(&home).map_err(|e| space_core::Error::ArmFault {
                     reason: e.to_string(),
                 })
-            })?;
+            },
+        )?;
         progress();
         let mut out = Vec::new();
         for ep in episodes {
@@ -165,13 +205,11 @@ pub(crate) fn replay_on(
 
 pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
-    if args.dataset.is_none() && args.episodes == 0 {
-        usage!("--episodes must be at least 1");
+    if args.dataset.is_none() {
+        flags::check("--episodes", &EPISODES, args.episodes)?;
+        flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;
     }
-    if args.dataset.is_none() && args.waypoints == 0 {
-        usage!("--waypoints must be at least 1");
-    }
-    let from = parse_from(&args.from)?;
+    let from = args.from.resolve();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
@@ -233,7 +271,7 @@ pub(crate) fn run(args: &ReplayArgs) -> Result<()> {
             args.dataset
                 .as_ref()
                 .map(|p| p.display().to_string())
-                .unwrap_or_else(|| args.from.clone()),
+                .unwrap_or_else(|| args.from.to_string()),
             args.robot.robot,
             spec.unit
                 .as_ref()

@@ -19,7 +19,7 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use space_core::calib::{CalibParams, CalibPattern};
 use space_core::dataset::{read_episodes, Episode};
 use space_core::exec::ExecParams;
-use space_core::{ActionTarget, AdapterParams, Arm, CartesianDelta, Pose, Vec6};
+use space_core::{ActionTarget, Arm, CartesianDelta, Pose, Vec6};
 use space_policy::{Source as TrainSource, TrainConfig, Trainer};
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{record, Fleet, RecordConfig, Source};
@@ -48,19 +48,16 @@ pub(crate) struct ReproduceArgs {
     /// Run only these experiments (ids: replay, calib-traj, cotrain,
     /// zero-shot, hand, unit, many-units, rate, payload, kp, raw, ablation,
     /// alternatives); repeatable.
-    #[arg(long = "only")]
+    #[arg(long = "only", value_parser = clap::builder::PossibleValuesParser::new(EXPERIMENTS))]
     only: Vec<String>,
-    /// Override the rollouts per condition.
-    #[arg(long)]
+    #[arg(long, help = crate::flags::help("Override the rollouts per condition", &crate::eval::ROLLOUTS))]
     rollouts: Option<usize>,
-    /// Override the number of training seeds.
-    #[arg(long)]
+    #[arg(long, help = crate::flags::help("Override the number of training seeds", &crate::train::TRAINING_SEEDS))]
     seeds: Option<usize>,
     /// Base seed of everything.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Worker threads; default: all cores.
-    #[arg(long)]
+    #[arg(long, help = crate::flags::help("Worker threads; default: all cores", &space_core::range::WORKER_THREADS))]
     threads: Option<usize>,
     /// Run only shard i of n of the experiments, e.g. `0/4`; combine the
     /// output folders with `space merge`.
@@ -437,7 +434,7 @@ impl Ctx {
             robot,
             arm: ArmSpec {
                 plant: PlantKind::Rapier,
-                seed: self.seed,
+                config: space_sim::arm::SimArmConfig::seeded(self.seed),
                 unit: Some(match robot {
                     Robot::Fr3 => HardwareUnit::fr3_unit_1(),
                     Robot::Ur5 => HardwareUnit::ur5_unit_1(),
@@ -447,9 +444,9 @@ impl Ctx {
             task: TaskConfig::new(task),
             executor,
             exec: ExecParams::default(),
-            calib: CalibParams::default(),
+            calib: space_core::calib::ValidCalibParams::default(),
             calib_seed: self.seed.wrapping_add(77),
-            adapter: AdapterParams::default(),
+            adapter: space_core::ValidAdapterParams::default(),
             rollouts: self.preset.rollouts,
             seed: self.seed.wrapping_add(100_000),
             continuous: false,
@@ -610,7 +607,7 @@ fn exp_replay(ctx: &Ctx) -> Result<Experiment> {
             let spec = |unit: HardwareUnit| ArmSpec {
                 unit: Some(unit),
                 plant: PlantKind::Rapier,
-                seed: ctx.seed.wrapping_add(9),
+                config: space_sim::arm::SimArmConfig::seeded(ctx.seed.wrapping_add(9)),
                 ..Default::default()
             };
             let avg = |res: &[crate::replay::EpisodeResult]| {
@@ -761,7 +758,7 @@ fn replay_trace(ctx: &Ctx) -> Result<[Vec<f64>; 2]> {
     let spec = ArmSpec {
         unit: Some(HardwareUnit::fr3_unit_1()),
         plant: PlantKind::Rapier,
-        seed: ctx.seed.wrapping_add(9),
+        config: space_sim::arm::SimArmConfig::seeded(ctx.seed.wrapping_add(9)),
         ..Default::default()
     };
     let (_, mut adapter) = replay_on(
@@ -848,7 +845,7 @@ fn exp_calib_traj(ctx: &Ctx) -> Result<Experiment> {
                 let spec = ArmSpec {
                     unit: Some(HardwareUnit::fr3_unit_2()),
                     plant: PlantKind::Rapier,
-                    seed: ctx.seed.wrapping_add(9),
+                    config: space_sim::arm::SimArmConfig::seeded(ctx.seed.wrapping_add(9)),
                     ..Default::default()
                 };
                 let mut out = Vec::new();
@@ -1227,7 +1224,7 @@ fn exp_rate(ctx: &Ctx) -> Result<Experiment> {
     let (md, mc) = unit_models(ctx)?;
     let at = |hz: f64, ex| {
         let mut s = ctx.setting(Robot::Fr3, TaskKind::PnpBox, ex);
-        s.arm.control_rate_hz = hz;
+        s.arm.config.control_rate_hz = hz;
         s
     };
     let c15 = ctx.eval_seeds("unit1-command", &mc, &at(15.0, ExecutorKind::Command))?;
@@ -1772,16 +1769,12 @@ pub(crate) fn run(args: &ReproduceArgs) -> Result<()> {
         Preset::quick()
     };
     if let Some(r) = args.rollouts {
-        if r == 0 {
-            usage!("--rollouts must be at least 1");
-        }
+        crate::flags::check("--rollouts", &crate::eval::ROLLOUTS, r)?;
         preset.rollouts = r;
         preset.ablation_rollouts = preset.ablation_rollouts.min(r);
     }
     if let Some(s) = args.seeds {
-        if s == 0 {
-            usage!("--seeds must be at least 1");
-        }
+        crate::flags::check("--seeds", &crate::train::TRAINING_SEEDS, s)?;
         preset.seeds = s;
     }
     for o in &args.only {

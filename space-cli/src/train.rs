@@ -2,12 +2,14 @@
 //! targets, co-training several sources).
 
 use crate::calibrate::spinner;
+use crate::flags;
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 use space_core::dataset::read_episodes;
-use space_core::ActionTarget;
+use space_core::range::WORKER_THREADS;
+use space_core::{ActionTarget, RangeSpec};
 use space_policy::{Source, TrainConfig, Trainer};
 use std::path::PathBuf;
 
@@ -20,15 +22,16 @@ pub(crate) struct TrainArgs {
     /// co-training; sources are balanced per batch.
     #[arg(long = "source", default_value = "datasets-sample/fr3-pnp-box")]
     sources: Vec<String>,
-    /// Epochs.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = TrainConfig::default().epochs,
+          help = flags::help("Epochs", &TrainConfig::EPOCHS))]
     epochs: usize,
-    /// Optimiser steps per epoch (0 = one pass over the training samples),
-    /// so the training budget does not grow with the dataset.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, help = format!(
+        "Optimiser steps per epoch, so the training budget does not grow with the dataset \
+         (0 = one pass over the training samples; else range {})",
+        TrainConfig::STEPS_PER_EPOCH))]
     steps_per_epoch: usize,
-    /// Batch size.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = TrainConfig::default().batch_size,
+          help = flags::help("Batch size", &TrainConfig::BATCH_SIZE))]
     batch: usize,
     /// Training seed (initialisation, shuffling, split).
     #[arg(long, default_value_t = 0)]
@@ -37,11 +40,13 @@ pub(crate) struct TrainArgs {
     /// (SI units of each feature).
     #[arg(long, default_value_t = TrainConfig::default().obs_std_floor)]
     obs_std_floor: f64,
-    /// Worker threads (results are bit-identical for a given count).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, help = flags::help(
+        "Worker threads (results are bit-identical for a given count; at most --batch)",
+        &WORKER_THREADS))]
     threads: usize,
     /// Save the checkpoint (with the optimiser and sampler state) every this
-    /// many epochs, so a killed run resumes where it stopped (0 = only at the end).
+    /// many epochs, so a killed run resumes where it stopped (0 = only at the
+    /// end; any count).
     #[arg(long, default_value_t = 10)]
     checkpoint_every: usize,
     /// Start from scratch even when OUT/model holds a resumable checkpoint
@@ -56,17 +61,38 @@ pub(crate) struct TrainArgs {
     json: bool,
 }
 
+/// The options after a `--source` path.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum SourceOption {
+    /// Δp targets (the default).
+    Delta,
+    /// Command targets.
+    Command,
+    /// Proprio masking.
+    Mask,
+}
+
 fn parse_source(spec: &str) -> Result<Source> {
+    use clap::ValueEnum;
     let mut parts = spec.split(':');
     let path = parts.next().unwrap_or_default();
     let mut target = ActionTarget::StateDelta;
     let mut mask = false;
     for p in parts {
-        match p {
-            "delta" => target = ActionTarget::StateDelta,
-            "command" => target = ActionTarget::Command,
-            "mask" => mask = true,
-            other => usage!("--source {spec}: unknown option `{other}` (use delta, command, mask)"),
+        let Ok(option) = SourceOption::from_str(p, false) else {
+            let names: Vec<String> = SourceOption::value_variants()
+                .iter()
+                .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_string()))
+                .collect();
+            usage!(
+                "--source {spec}: unknown option `{p}` (use {})",
+                names.join(", ")
+            );
+        };
+        match option {
+            SourceOption::Delta => target = ActionTarget::StateDelta,
+            SourceOption::Command => target = ActionTarget::Command,
+            SourceOption::Mask => mask = true,
         }
     }
     let file = crate::record::dataset_path(std::path::Path::new(path));
@@ -95,26 +121,19 @@ fn resumable(dir: &std::path::Path, config: &TrainConfig, restart: bool) -> Opti
     (v.get("config")? == &serde_json::to_value(config).ok()?).then_some(())
 }
 
-/// A training-parameter error in the command line's words: `obs_std_floor`
-/// reads `--obs-std-floor`.
-fn flag_error(msg: &str) -> String {
-    let mut out = msg.to_string();
-    for (field, flag) in [
-        ("`obs_std_floor`", "--obs-std-floor"),
-        ("`batch_size`", "--batch"),
-        ("`epochs`", "--epochs"),
-        ("`threads`", "--threads"),
-        ("`steps_per_epoch`", "--steps-per-epoch"),
-    ] {
-        out = out.replace(field, flag);
-    }
-    out
-}
+/// Valid numbers of training seeds per model (`reproduce --seeds`).
+pub(crate) const TRAINING_SEEDS: RangeSpec<usize> = RangeSpec::new(1, 100);
+
+/// The [`TrainConfig`] fields the flags set.
+const TRAIN_FLAGS: &[(&str, &str)] = &[
+    ("obs_std_floor", "--obs-std-floor"),
+    ("batch_size", "--batch"),
+    ("epochs", "--epochs"),
+    ("threads", "--threads"),
+    ("steps_per_epoch", "--steps-per-epoch"),
+];
 
 pub(crate) fn run(args: &TrainArgs) -> Result<()> {
-    if args.epochs == 0 || args.batch == 0 || args.threads == 0 {
-        usage!("--epochs, --batch and --threads must be at least 1");
-    }
     let config = TrainConfig {
         epochs: args.epochs,
         batch_size: args.batch,
@@ -124,9 +143,9 @@ pub(crate) fn run(args: &TrainArgs) -> Result<()> {
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         ..Default::default()
     };
-    if let Err(e) = config.validate() {
-        usage!("{}", flag_error(&e.to_string()));
-    }
+    config
+        .validate()
+        .map_err(|e| flags::usage(e, TRAIN_FLAGS))?;
     let sources = args
         .sources
         .iter()

@@ -94,11 +94,12 @@ const CASES: &[(&str, &str)] = &[
     ("demo --ticks 0", "ticks"),
 ];
 
-#[test]
-fn every_nonsense_value_is_a_one_line_usage_error_naming_the_flag() {
+/// Run every case in an empty folder: exit 2, one line holding the needle,
+/// within `limit`, nothing written.
+fn assert_usage_errors<'a>(cases: impl IntoIterator<Item = (String, &'a str)>, limit: Duration) {
     let dir = tempfile::tempdir().unwrap();
     let mut failures = Vec::new();
-    for (args, needle) in CASES {
+    for (args, needle) in cases {
         let start = Instant::now();
         let out = space()
             .args(args.split_whitespace())
@@ -113,7 +114,7 @@ fn every_nonsense_value_is_a_one_line_usage_error_naming_the_flag() {
         let ok = out.status.code() == Some(2)
             && lines == 1
             && err.contains(needle)
-            && took < Duration::from_secs(20)
+            && took < limit
             && left == 0;
         if !ok {
             failures.push(format!(
@@ -130,6 +131,166 @@ fn every_nonsense_value_is_a_one_line_usage_error_naming_the_flag() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn every_nonsense_value_is_a_one_line_usage_error_naming_the_flag() {
+    assert_usage_errors(
+        CASES.iter().map(|(a, n)| (a.to_string(), *n)),
+        Duration::from_secs(20),
+    );
+}
+
+/// Every size flag of every subcommand, and the range a value outside it
+/// must be refused with (`None`: refused before its range matters, e.g.
+/// `eval` with no checkpoint).
+const SIZE_FLAGS: &[(&str, &str, Option<&str>)] = &[
+    ("calibrate", "--trajectories", Some("[1, 1000]")),
+    ("calibrate", "--steps", Some("[1, 10000]")),
+    ("record", "--episodes", Some("[1, 10000]")),
+    ("record", "--fleet", Some("[1, 1000]")),
+    ("record", "--threads", Some("[1, 256]")),
+    ("train", "--epochs", Some("[1, 100000]")),
+    ("train", "--batch", Some("[1, 16384]")),
+    ("train", "--steps-per-epoch", Some("[1, 100000]")),
+    ("train", "--threads", Some("[1, 256]")),
+    ("eval", "--rollouts", Some("[1, 10000]")),
+    ("eval", "--threads", Some("[1, 256]")),
+    ("eval", "--calib-trajectories", Some("[1, 1000]")),
+    ("eval", "--calib-steps", Some("[1, 10000]")),
+    // Bounded by the policy's chunk length, known once a checkpoint is read.
+    ("eval", "--execute", None),
+    ("replay", "--episodes", Some("[1, 1000]")),
+    ("replay", "--waypoints", Some("[1, 1000]")),
+    ("demo", "--goals", Some("[1, 1000]")),
+    ("demo", "--ticks", Some("[1, 1000]")),
+    ("reproduce", "--rollouts", Some("[1, 10000]")),
+    ("reproduce", "--seeds", Some("[1, 100]")),
+    ("reproduce", "--threads", Some("[1, 256]")),
+];
+
+/// Real-valued settings with their ranges, at their extremes.
+const VALUE_FLAGS: &[(&str, &str, &str)] = &[
+    ("record", "--rate-hz", "(0, 100] Hz"),
+    ("calibrate", "--kp-scale", "(0, 20]"),
+    ("replay", "--payload-kg", "[0, 5] kg"),
+    ("record", "--object-mass-kg", "(0, 5] kg"),
+    ("eval", "--object-mass-kg", "(0, 5] kg"),
+    ("record", "--fleet-spread", "[0, 1]"),
+    ("demo", "--alpha", "(0, 2]"),
+    ("demo", "--sag-mm", "[-20, 20] mm"),
+];
+
+#[test]
+fn every_size_at_its_extremes_is_a_usage_error_not_an_abort() {
+    let mut cases = Vec::new();
+    for (cmd, flag, range) in SIZE_FLAGS {
+        for v in ["100000000", &usize::MAX.to_string()] {
+            let needle = match range {
+                Some(r) => format!("{flag} must be in {r}, got {v}"),
+                None => "no checkpoint".to_string(),
+            };
+            cases.push((format!("{cmd} {flag} {v}"), needle));
+        }
+        // One past usize::MAX does not parse at all.
+        cases.push((
+            format!("{cmd} {flag} 18446744073709551616"),
+            flag.to_string(),
+        ));
+    }
+    for (cmd, flag, range) in VALUE_FLAGS {
+        for v in ["1e308", "-1e308", "inf", "nan"] {
+            cases.push((
+                format!("{cmd} {flag} {v}"),
+                format!("{flag} must be in {range}"),
+            ));
+        }
+    }
+    // The calibration pairs M × K are bounded together too.
+    for (cmd, m, k) in [
+        ("calibrate", "--trajectories", "--steps"),
+        ("eval", "--calib-trajectories", "--calib-steps"),
+    ] {
+        cases.push((
+            format!("{cmd} {m} 1000 {k} 10000"),
+            format!("{m} × {k} must be in [1, 1000000], got 10000000"),
+        ));
+    }
+    let cases: Vec<(String, String)> = cases;
+    assert_usage_errors(
+        cases.iter().map(|(a, n)| (a.clone(), n.as_str())),
+        Duration::from_secs(5),
+    );
+}
+
+#[test]
+fn help_lists_the_values_of_every_enumerated_flag() {
+    let cases: &[(&str, &[&str])] = &[
+        (
+            "record",
+            &[
+                "pnp-box",
+                "marker-from-cup",
+                "pnp-bowl", // --task
+                "fr3",
+                "ur5", // --robot
+                "fr3-unit-1",
+                "fr3-unit-2",
+                "ur5-unit-1",
+                "ideal", // --unit
+                "droid",
+                "osc", // --controller
+                "rapier",
+                "nominal", // --plant
+                "random",
+                "eval", // --layouts
+                "none",
+                "lz4",
+                "zstd", // --compression
+                "(0, 100] Hz",
+                "[1, 10000]", // ranges
+            ],
+        ),
+        (
+            "calibrate",
+            &["fr3-unit-2", "circle", "square", "[1, 1000]"],
+        ),
+        ("replay", &["ur5-unit-1", "rapier", "[1, 1000]"]),
+        (
+            "eval",
+            &[
+                "stack",
+                "fr3-unit-2",
+                "osc",
+                "adapter-offline",
+                "adapter-online",
+                "accumulate",
+                "gain-tuned",
+                "circle",
+                "dropout",
+                "slip",
+                "FILE.toml",
+                "[1, 10000]",
+            ],
+        ),
+        ("train", &["[1, 16384]", "[1, 100000]", "[1, 256]"]),
+        ("demo", &["(0, 2]", "[1, 1000]"]),
+        (
+            "reproduce",
+            &["calib-traj", "many-units", "alternatives", "[1, 100]"],
+        ),
+    ];
+    for (cmd, values) in cases {
+        let out = space().args([cmd, "--help"]).output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{cmd}");
+        let text = String::from_utf8_lossy(&out.stdout);
+        for v in *values {
+            assert!(
+                text.contains(v),
+                "`space {cmd} --help` does not list `{v}`:\n{text}"
+            );
+        }
+    }
 }
 
 #[test]

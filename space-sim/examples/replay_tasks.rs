@@ -36,14 +36,7 @@ fn main() {
             },
             false,
         ),
-        (
-            "fr3-30hz",
-            ArmSpec {
-                control_rate_hz: 30.0,
-                ..Default::default()
-            },
-            false,
-        ),
+        ("fr3-30hz", ArmSpec::default().with_rate_hz(30.0), false),
         (
             "fr3-kp0.5",
             ArmSpec {
@@ -72,8 +65,8 @@ fn main() {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
                 let (mut adapter, _) = space_sim::replay::calibrate(
                     env.embodiment_mut(),
-                    &CalibParams::default(),
-                    &AdapterParams::default(),
+                    &CalibParams::default().check().unwrap(),
+                    AdapterParams::default().check().unwrap(),
                     &mut rng,
                     |a, _| {
                         a.reset(&home).map_err(|e| space_core::Error::ArmFault {

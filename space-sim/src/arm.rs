@@ -22,6 +22,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
+use space_core::range::{CONTROL_RATE_HZ, DEFAULT_CONTROL_RATE_HZ};
 use space_core::{Arm, ArmTick, CartesianDelta, CommandLimits, Pose, Vec6};
 
 use crate::controller::Controller;
@@ -54,11 +55,14 @@ pub const UR5_HOME: [f64; 6] = [
     0.0,
 ];
 
-/// Settings of the command interface.
+/// Settings of the command interface. Validate with [`SimArmConfig::check`]
+/// ([`SimArm::new`] does).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SimArmConfig {
-    /// Policy (command) rate, Hz. Default 15.
+    /// Policy (command) rate, Hz. Default
+    /// [`DEFAULT_CONTROL_RATE_HZ`] = 15, range [`CONTROL_RATE_HZ`] =
+    /// (0, 100] Hz, and at most half the physics rate.
     pub control_rate_hz: f64,
     /// Per-tick command clip. Default 0.075 m / 0.15 rad.
     pub limits: CommandLimits,
@@ -73,11 +77,29 @@ pub struct SimArmConfig {
 impl Default for SimArmConfig {
     fn default() -> Self {
         Self {
-            control_rate_hz: 15.0,
+            control_rate_hz: DEFAULT_CONTROL_RATE_HZ,
             limits: CommandLimits::default(),
             seed: 0,
             workspace: None,
         }
+    }
+}
+
+impl SimArmConfig {
+    /// The default settings with sensor-noise seed `seed`.
+    pub fn seeded(seed: u64) -> Self {
+        Self {
+            seed,
+            ..Self::default()
+        }
+    }
+
+    /// Check the ranges that do not depend on the plant: the control rate
+    /// in [`CONTROL_RATE_HZ`], valid command limits.
+    pub fn check(&self) -> Result<()> {
+        CONTROL_RATE_HZ.check("control_rate_hz", self.control_rate_hz)?;
+        self.limits.validate()?;
+        Ok(())
     }
 }
 
@@ -149,11 +171,8 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         q0: &SVector<f64, N>,
     ) -> Result<Self> {
         unit.check(N)?;
-        config.limits.validate()?;
-        if !(config.control_rate_hz.is_finite()
-            && config.control_rate_hz > 0.0
-            && config.control_rate_hz <= 0.5 / plant.dt())
-        {
+        config.check()?;
+        if config.control_rate_hz > 0.5 / plant.dt() {
             return Err(Error::InvalidParameter {
                 name: "control_rate_hz",
                 value: config.control_rate_hz.to_string(),

@@ -644,6 +644,18 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// Every controller, in [`ControllerKind::NAMES`] order.
+    pub const ALL: [ControllerKind; 3] = [Self::Droid, Self::Osc, Self::Ur5];
+
+    /// The controllers' names (as serialised and on the command line;
+    /// `ur5_qp` also reads as `ur5`).
+    pub const NAMES: &'static [&'static str] = &["droid", "osc", "ur5"];
+
+    /// The controller's name, e.g. `"osc"`.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
     /// Parse `droid`, `osc` or `ur5`.
     pub fn parse(name: &str) -> Result<Self> {
         match name {
@@ -656,6 +668,19 @@ impl ControllerKind {
                 known: "droid, osc, ur5",
             }),
         }
+    }
+}
+
+impl std::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::parse(s)
     }
 }
 

@@ -17,21 +17,23 @@
 use nalgebra::Vector3;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use space_core::calib::{run_calibration, CalibParams, CalibrationData};
+use space_core::calib::{run_calibration, CalibrationData, ValidCalibParams};
 use space_core::dataset::{Episode, EpisodeMeta, Step};
 use space_core::{
-    ActionAdapter, AdapterParams, Arm, CartesianDelta, CommandLimits, Pose, RotationConvention,
-    Vec6,
+    ActionAdapter, Arm, CartesianDelta, CommandLimits, Pose, RotationConvention,
+    ValidAdapterParams, Vec6,
 };
 
 use crate::Result;
 
-/// Run the paper's calibration motion on `arm` and fit the adapter.
+/// Run the paper's calibration motion on `arm` and fit the adapter, with
+/// parameters checked by [`CalibParams::check`](space_core::calib::CalibParams::check)
+/// and [`AdapterParams::check`](space_core::AdapterParams::check).
 /// `reset(arm, m)` must put the arm back at its home pose before trajectory `m`.
 pub fn calibrate<A, R, F>(
     arm: &mut A,
-    calib: &CalibParams,
-    adapter: &AdapterParams,
+    calib: &ValidCalibParams,
+    adapter: ValidAdapterParams,
     rng: &mut R,
     reset: F,
 ) -> Result<(ActionAdapter, CalibrationData)>
@@ -40,8 +42,8 @@ where
     R: Rng + ?Sized,
     F: FnMut(&mut A, usize) -> space_core::Result<()>,
 {
-    let data = run_calibration(arm, &calib.check()?, 0.0, rng, reset)?;
-    let (a, _fit) = ActionAdapter::calibrate(data.pairs(), adapter.check()?)?;
+    let data = run_calibration(arm, calib, 0.0, rng, reset)?;
+    let (a, _fit) = ActionAdapter::calibrate(data.pairs(), adapter)?;
     Ok((a, data))
 }
 

@@ -6,6 +6,7 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use crate::robots::RobotKind;
 use crate::{Error, Result};
 
 /// One hardware unit of an arm model (SPEC §1: wear, friction, cable
@@ -51,6 +52,82 @@ impl Default for HardwareUnit {
             sensor_noise_rot: 1e-4,
             latency: 0.0,
         }
+    }
+}
+
+/// The named hardware-unit presets, each of one robot model (or, `ideal`,
+/// of any).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum UnitPreset {
+    /// [`HardwareUnit::fr3_unit_1`].
+    #[serde(rename = "fr3-unit-1")]
+    Fr3Unit1,
+    /// [`HardwareUnit::fr3_unit_2`].
+    #[serde(rename = "fr3-unit-2")]
+    Fr3Unit2,
+    /// [`HardwareUnit::ur5_unit_1`].
+    #[serde(rename = "ur5-unit-1")]
+    Ur5Unit1,
+    /// [`HardwareUnit::ideal`], for either model.
+    #[serde(rename = "ideal")]
+    Ideal,
+}
+
+impl UnitPreset {
+    /// Every preset, in [`UnitPreset::NAMES`] order.
+    pub const ALL: [UnitPreset; 4] = [Self::Fr3Unit1, Self::Fr3Unit2, Self::Ur5Unit1, Self::Ideal];
+
+    /// The presets' names (the units' [`HardwareUnit::name`], as serialised
+    /// and on the command line).
+    pub const NAMES: &'static [&'static str] = &["fr3-unit-1", "fr3-unit-2", "ur5-unit-1", "ideal"];
+
+    /// The preset's name, e.g. `"fr3-unit-2"`.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    /// The robot model the unit belongs to; `None` for `ideal` (any model).
+    pub fn robot(self) -> Option<RobotKind> {
+        match self {
+            Self::Fr3Unit1 | Self::Fr3Unit2 => Some(RobotKind::Fr3),
+            Self::Ur5Unit1 => Some(RobotKind::Ur5),
+            Self::Ideal => None,
+        }
+    }
+
+    /// Whether the unit can be fitted to `robot`.
+    pub fn fits(self, robot: RobotKind) -> bool {
+        self.robot().is_none_or(|r| r == robot)
+    }
+
+    /// The unit.
+    pub fn unit(self) -> HardwareUnit {
+        match self {
+            Self::Fr3Unit1 => HardwareUnit::fr3_unit_1(),
+            Self::Fr3Unit2 => HardwareUnit::fr3_unit_2(),
+            Self::Ur5Unit1 => HardwareUnit::ur5_unit_1(),
+            Self::Ideal => HardwareUnit::ideal(),
+        }
+    }
+}
+
+impl std::fmt::Display for UnitPreset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for UnitPreset {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|u| u.name() == s)
+            .ok_or_else(|| Error::UnknownPreset {
+                kind: "hardware unit",
+                name: s.to_string(),
+                known: "fr3-unit-1, fr3-unit-2, ur5-unit-1, ideal",
+            })
     }
 }
 
@@ -114,19 +191,10 @@ impl HardwareUnit {
         }
     }
 
-    /// A preset by name: `fr3-unit-1`, `fr3-unit-2`, `ur5-unit-1`, `ideal`.
+    /// A preset by name: `fr3-unit-1`, `fr3-unit-2`, `ur5-unit-1`, `ideal`
+    /// (see [`UnitPreset`]).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "fr3-unit-1" => Ok(Self::fr3_unit_1()),
-            "fr3-unit-2" => Ok(Self::fr3_unit_2()),
-            "ur5-unit-1" => Ok(Self::ur5_unit_1()),
-            "ideal" => Ok(Self::ideal()),
-            other => Err(Error::UnknownPreset {
-                kind: "hardware unit",
-                name: other.to_string(),
-                known: "fr3-unit-1, fr3-unit-2, ur5-unit-1, ideal",
-            }),
-        }
+        name.parse::<UnitPreset>().map(UnitPreset::unit)
     }
 
     /// A random unit around `base` for many-unit fleets: each friction
@@ -238,6 +306,30 @@ mod tests {
         assert_ne!(HardwareUnit::fr3_unit_1(), HardwareUnit::fr3_unit_2());
         let e = HardwareUnit::preset("fr3-unit-9").unwrap_err().to_string();
         assert!(e.contains("fr3-unit-1"), "{e}");
+    }
+
+    #[test]
+    fn preset_names_round_trip_and_know_their_robot() {
+        assert_eq!(UnitPreset::ALL.len(), UnitPreset::NAMES.len());
+        for (u, name) in UnitPreset::ALL.into_iter().zip(UnitPreset::NAMES) {
+            assert_eq!(u.to_string(), *name);
+            assert_eq!(name.parse::<UnitPreset>().unwrap(), u);
+            assert_eq!(serde_json::to_value(u).unwrap(), *name);
+            // The preset's name is the unit's name.
+            assert_eq!(u.unit().name, *name);
+            assert_eq!(HardwareUnit::preset(name).unwrap(), u.unit());
+            let dof = |r: RobotKind| match r {
+                RobotKind::Fr3 => 7,
+                RobotKind::Ur5 => 6,
+            };
+            for r in RobotKind::ALL {
+                assert_eq!(u.fits(r), u.unit().check(dof(r)).is_ok(), "{u} on {r}");
+            }
+        }
+        assert_eq!(UnitPreset::Fr3Unit2.robot(), Some(RobotKind::Fr3));
+        assert_eq!(UnitPreset::Ur5Unit1.robot(), Some(RobotKind::Ur5));
+        assert!(UnitPreset::Ideal.fits(RobotKind::Ur5) && UnitPreset::Ideal.fits(RobotKind::Fr3));
+        assert!(!UnitPreset::Ur5Unit1.fits(RobotKind::Fr3));
     }
 
     #[test]

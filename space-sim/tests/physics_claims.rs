@@ -102,10 +102,7 @@ fn kp_scale_changes_motion_per_command_fr3() {
 
 on_both_arms!(faster_rate_moves_less_per_tick, |build, home, robot| {
     let a15 = alpha(&mut build(&ArmSpec::default()));
-    let a30 = alpha(&mut build(&ArmSpec {
-        control_rate_hz: 30.0,
-        ..Default::default()
-    }));
+    let a30 = alpha(&mut build(&ArmSpec::default().with_rate_hz(30.0)));
     eprintln!("{robot}: alpha 15 Hz {a15:.3}, 30 Hz {a30:.3}");
     assert!(a30 < a15, "{a30} vs {a15}");
 });
@@ -133,10 +130,7 @@ on_both_arms!(
     same_seed_gives_bit_identical_trajectories,
     |build, home, robot| {
         let run = || {
-            let mut arm = build(&ArmSpec {
-                seed: 42,
-                ..Default::default()
-            });
+            let mut arm = build(&ArmSpec::default().with_seed(42));
             let mut bits = Vec::new();
             for k in 0..20 {
                 let u = Vec6::new(
@@ -158,11 +152,7 @@ on_both_arms!(
 );
 
 fn unit_spec(unit: HardwareUnit, seed: u64) -> ArmSpec {
-    ArmSpec {
-        unit: Some(unit),
-        seed,
-        ..Default::default()
-    }
+    ArmSpec::default().with_unit(unit).with_seed(seed)
 }
 
 #[test]
@@ -192,7 +182,7 @@ fn unit_replay(plant: space_sim::robots::PlantKind) {
     .unwrap();
     assert!(ep.steps.len() > 30);
     let home = SVector::<f64, 7>::from(FR3_HOME);
-    let calib = CalibParams::default();
+    let calib = CalibParams::default().check().unwrap();
     let mut results = Vec::new();
     for (unit, seed) in [
         (HardwareUnit::fr3_unit_1(), 2),
@@ -204,7 +194,7 @@ fn unit_replay(plant: space_sim::robots::PlantKind) {
         let (mut adapter, _) = replay::calibrate(
             &mut arm,
             &calib,
-            &AdapterParams::default(),
+            AdapterParams::default().check().unwrap(),
             &mut rng,
             |a, _| {
                 a.reset(&home).map_err(|e| space_core::Error::ArmFault {
@@ -256,8 +246,8 @@ fn replay_ur5_on_fr3_commands_under_reach_deltas_with_adapter_track() {
     fr3.reset(&home).unwrap();
     let (mut adapter, _) = replay::calibrate(
         &mut fr3,
-        &CalibParams::default(),
-        &AdapterParams::default(),
+        &CalibParams::default().check().unwrap(),
+        AdapterParams::default().check().unwrap(),
         &mut rng,
         |a, _| {
             a.reset(&home).map_err(|e| space_core::Error::ArmFault {
@@ -298,10 +288,7 @@ mod on_rapier_plant {
     on_both_arms!(rate_and_payload, |build, home, robot| {
         let build_r = |s: ArmSpec| build(&rapier(s));
         let a15 = alpha(&mut build_r(ArmSpec::default()));
-        let a30 = alpha(&mut build_r(ArmSpec {
-            control_rate_hz: 30.0,
-            ..Default::default()
-        }));
+        let a30 = alpha(&mut build_r(ArmSpec::default().with_rate_hz(30.0)));
         eprintln!("{robot} (rapier): alpha 15 Hz {a15:.3}, 30 Hz {a30:.3}");
         assert!(a30 < a15);
         let z_after = |mass: f64| {
@@ -340,10 +327,7 @@ mod on_rapier_plant {
 
     on_both_arms!(bit_identical, |build, home, robot| {
         let run = || {
-            let mut arm = build(&rapier(ArmSpec {
-                seed: 5,
-                ..Default::default()
-            }));
+            let mut arm = build(&rapier(ArmSpec::default().with_seed(5)));
             (0..8)
                 .flat_map(|_| {
                     let t = arm

@@ -23,8 +23,8 @@ fn calibrate(env: &mut TaskEnv<Fr3Arm>) -> ActionAdapter {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let (adapter, _) = space_sim::replay::calibrate(
         env.embodiment_mut(),
-        &CalibParams::default(),
-        &AdapterParams::default(),
+        &CalibParams::default().check().unwrap(),
+        AdapterParams::default().check().unwrap(),
         &mut rng,
         |a, _| {
             a.reset(&home).map_err(|e| space_core::Error::ArmFault {
@@ -117,11 +117,5 @@ fn on_unit_2_commands_fail_and_deltas_through_the_adapter_do_not() {
 
 #[test]
 fn at_30_hz_commands_fail_and_deltas_through_the_adapter_do_not() {
-    check_elsewhere(
-        "30 Hz",
-        &ArmSpec {
-            control_rate_hz: 30.0,
-            ..Default::default()
-        },
-    );
+    check_elsewhere("30 Hz", &ArmSpec::default().with_rate_hz(30.0));
 }

@@ -49,7 +49,8 @@ use crate::{Error, Result};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct HandParams {
-    /// Recording rate, Hz. Default 15.
+    /// Recording rate, Hz. Default 15, range (0, 100] Hz
+    /// ([`space_core::range::CONTROL_RATE_HZ`]).
     pub control_rate_hz: f64,
     /// Per-episode speed spread: the hand moves `s ×` the intended delta,
     /// `s` uniform in `[1 − spread, 1 + spread]`. Default 0.15.
@@ -73,7 +74,7 @@ pub struct HandParams {
 impl Default for HandParams {
     fn default() -> Self {
         Self {
-            control_rate_hz: 15.0,
+            control_rate_hz: space_core::range::DEFAULT_CONTROL_RATE_HZ,
             speed_spread: 0.15,
             tremor_pos: 0.0015,
             tremor_rot: 0.01,
@@ -88,10 +89,8 @@ impl Default for HandParams {
 
 impl HandParams {
     fn check(&self) -> Result<()> {
-        let ok = self.control_rate_hz.is_finite()
-            && self.control_rate_hz > 0.0
-            && self.control_rate_hz <= 500.0
-            && (0.0..0.9).contains(&self.speed_spread)
+        space_core::range::CONTROL_RATE_HZ.check("control_rate_hz", self.control_rate_hz)?;
+        let ok = (0.0..0.9).contains(&self.speed_spread)
             && self.tremor_time.is_finite()
             && self.tremor_time > 0.0
             && [

@@ -71,7 +71,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use space_core::Pose;
+use space_core::{Pose, RangeSpec};
 
 use crate::rapier_plant::{BoxObject, Fixture, RapierPlantConfig};
 use crate::{Error, Result};
@@ -105,16 +105,20 @@ impl TaskKind {
         TaskKind::PnpBowl,
     ];
 
+    /// The tasks' names, in [`TaskKind::ALL`] order (as serialised and on
+    /// the command line).
+    pub const NAMES: &'static [&'static str] = &[
+        "pnp-box",
+        "stack",
+        "sweep",
+        "marker-to-cup",
+        "marker-from-cup",
+        "pnp-bowl",
+    ];
+
     /// The task's name, e.g. `"pnp-box"`.
     pub fn name(self) -> &'static str {
-        match self {
-            TaskKind::PnpBox => "pnp-box",
-            TaskKind::Stack => "stack",
-            TaskKind::Sweep => "sweep",
-            TaskKind::MarkerToCup => "marker-to-cup",
-            TaskKind::MarkerFromCup => "marker-from-cup",
-            TaskKind::PnpBowl => "pnp-bowl",
-        }
+        Self::NAMES[self.id()]
     }
 
     /// Parse a task name ([`TaskKind::name`]).
@@ -168,6 +172,13 @@ impl std::fmt::Display for TaskKind {
     }
 }
 
+impl std::str::FromStr for TaskKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::parse(s)
+    }
+}
+
 /// Which task, with its variant settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -175,7 +186,8 @@ pub struct TaskConfig {
     /// The task. Default `pnp-box`.
     pub kind: TaskKind,
     /// Mass of the manipulated object, kg; `None` (default) = the task's
-    /// own (90 g for `pnp-box`; 0.53 for the payload experiment).
+    /// own (90 g for `pnp-box`; 0.53 for the payload experiment). Range
+    /// [`TaskConfig::OBJECT_MASS_KG`] = (0, 5] kg.
     pub object_mass: Option<f64>,
     /// Time limit, s; `None` (default) = [`TaskKind::time_limit_s`].
     pub time_limit_s: Option<f64>,
@@ -192,6 +204,27 @@ impl Default for TaskConfig {
 }
 
 impl TaskConfig {
+    /// Valid object masses, kg.
+    pub const OBJECT_MASS_KG: RangeSpec<f64> = RangeSpec::new(0.0, 5.0).open_below().unit("kg");
+
+    /// Check the ranges: the object mass in [`TaskConfig::OBJECT_MASS_KG`],
+    /// a finite positive time limit.
+    pub fn check(&self) -> Result<()> {
+        if let Some(m) = self.object_mass {
+            Self::OBJECT_MASS_KG.check("object_mass", m)?;
+        }
+        if let Some(t) = self.time_limit_s {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::InvalidParameter {
+                    name: "time_limit_s",
+                    value: t.to_string(),
+                    reason: "must be finite and > 0".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The task `kind` with its defaults.
     pub fn new(kind: TaskKind) -> Self {
         Self {
@@ -246,24 +279,7 @@ pub struct Task {
 impl Task {
     /// The task for `config`.
     pub fn new(config: TaskConfig) -> Result<Self> {
-        if let Some(m) = config.object_mass {
-            if !(m.is_finite() && m > 0.0 && m <= 5.0) {
-                return Err(Error::InvalidParameter {
-                    name: "object_mass",
-                    value: m.to_string(),
-                    reason: "must be in (0, 5] kg".into(),
-                });
-            }
-        }
-        if let Some(t) = config.time_limit_s {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(Error::InvalidParameter {
-                    name: "time_limit_s",
-                    value: t.to_string(),
-                    reason: "must be finite and > 0".into(),
-                });
-            }
-        }
+        config.check()?;
         let (mut objects, fixtures) = match config.kind {
             TaskKind::PnpBox => pnp_box::scene(),
             TaskKind::Stack => stack::scene(),
@@ -438,6 +454,42 @@ impl Task {
             TaskKind::MarkerToCup => marker::success_to_cup(&obj, layout),
             TaskKind::MarkerFromCup => marker::success_from_cup(&obj, layout),
             TaskKind::PnpBowl => pnp_bowl::success(&obj, layout),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::str::FromStr;
+
+    #[test]
+    fn task_names_round_trip() {
+        assert_eq!(TaskKind::ALL.len(), TaskKind::NAMES.len());
+        for (k, name) in TaskKind::ALL.into_iter().zip(TaskKind::NAMES) {
+            assert_eq!(k.to_string(), *name);
+            assert_eq!(TaskKind::from_str(name).unwrap(), k);
+            assert_eq!(serde_json::to_value(k).unwrap(), *name);
+        }
+        assert!(TaskKind::from_str("juggle").is_err());
+    }
+
+    #[test]
+    fn object_mass_range() {
+        let with = |m| TaskConfig {
+            object_mass: Some(m),
+            ..Default::default()
+        };
+        assert!(with(0.53).check().is_ok() && with(5.0).check().is_ok());
+        for m in [0.0, -0.1, 5.01, f64::NAN, f64::INFINITY] {
+            match with(m).check() {
+                Err(Error::Core(space_core::Error::OutOfRange { name, range, .. })) => {
+                    assert_eq!(name, "object_mass");
+                    assert_eq!(range, "(0, 5] kg");
+                }
+                other => panic!("{m}: {other:?}"),
+            }
+            assert!(Task::new(with(m)).is_err());
         }
     }
 }

@@ -34,7 +34,8 @@ use std::path::Path;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use space_core::dataset::{write_episodes, Episode, EpisodeMeta, Step};
-use space_core::{Arm, RotationConvention, Vec6};
+use space_core::range::WORKER_THREADS;
+use space_core::{Arm, RangeSpec, RotationConvention, Vec6};
 
 use super::expert::{Expert, ExpertParams};
 use super::hand::HandParams;
@@ -276,14 +277,48 @@ pub enum LayoutMode {
     Eval,
 }
 
+impl LayoutMode {
+    /// Every mode, in [`LayoutMode::NAMES`] order.
+    pub const ALL: [LayoutMode; 2] = [Self::Random, Self::Eval];
+
+    /// The modes' names (as serialised and on the command line).
+    pub const NAMES: &'static [&'static str] = &["random", "eval"];
+
+    /// The mode's name, e.g. `"eval"`.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::fmt::Display for LayoutMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for LayoutMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| Error::UnknownPreset {
+                kind: "layout mode",
+                name: s.into(),
+                known: "random, eval",
+            })
+    }
+}
+
 /// A seeded fleet of hardware units around the robot's unit
 /// ([`HardwareUnit::sample`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Fleet {
-    /// Number of units. Default 20.
+    /// Number of units. Default 20, range [`Fleet::UNITS`] = [1, 1000].
     pub units: usize,
-    /// Spread passed to [`HardwareUnit::sample`]. Default 0.3.
+    /// Spread passed to [`HardwareUnit::sample`]. Default 0.3, range
+    /// [`Fleet::SPREAD`] = [0, 1].
     pub spread: f64,
     /// Seed of the fleet. Default 0.
     pub seed: u64,
@@ -300,6 +335,18 @@ impl Default for Fleet {
 }
 
 impl Fleet {
+    /// Valid fleet sizes (the units are built up front).
+    pub const UNITS: RangeSpec<usize> = RangeSpec::new(1, 1000);
+    /// Valid unit-to-unit spreads.
+    pub const SPREAD: RangeSpec<f64> = RangeSpec::new(0.0, 1.0);
+
+    /// Check the ranges.
+    pub fn check(&self) -> Result<()> {
+        Self::UNITS.check("fleet.units", self.units)?;
+        Self::SPREAD.check("fleet.spread", self.spread)?;
+        Ok(())
+    }
+
     /// The fleet's units around `base`, named `"{base}-fleet{seed}-{k}"`.
     pub fn units(&self, base: &HardwareUnit) -> Vec<HardwareUnit> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
@@ -331,7 +378,8 @@ pub struct RecordConfig {
     pub hand: HandParams,
     /// The expert's settings.
     pub expert: ExpertParams,
-    /// Episodes to keep. Default 10.
+    /// Episodes to keep. Default 10, range [`RecordConfig::EPISODES`] =
+    /// [1, 10000] (they are held in memory until written).
     pub episodes: usize,
     /// Seed of attempt 0 (attempt `i` uses `seed + i`). Default 0.
     pub seed: u64,
@@ -342,7 +390,8 @@ pub struct RecordConfig {
     /// Keep failed episodes (flagged `success: false`) instead of
     /// replacing them by further attempts. Default false.
     pub keep_failures: bool,
-    /// Worker threads (1 = this thread). Default 1.
+    /// Worker threads (1 = this thread). Default 1, range
+    /// [`WORKER_THREADS`] = [1, 256].
     pub threads: usize,
     /// Id of the first kept episode. Default 0.
     pub first_episode_id: u64,
@@ -364,6 +413,25 @@ impl Default for RecordConfig {
             threads: 1,
             first_episode_id: 0,
         }
+    }
+}
+
+impl RecordConfig {
+    /// Valid numbers of episodes.
+    pub const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 10_000);
+
+    /// Check every range: the task ([`TaskConfig::check`]), the arm
+    /// ([`ArmSpec::check`]), the episode and thread counts, the fleet
+    /// ([`Fleet::check`]). [`record`] does.
+    pub fn check(&self) -> Result<()> {
+        self.task.check()?;
+        self.arm.check()?;
+        Self::EPISODES.check("episodes", self.episodes)?;
+        WORKER_THREADS.check("threads", self.threads)?;
+        if let Some(f) = &self.fleet {
+            f.check()?;
+        }
+        Ok(())
     }
 }
 
@@ -529,6 +597,7 @@ where
 /// Fewer come back only when the expert fails on over two thirds of
 /// `3 N + 10` attempts.
 pub fn record(config: &RecordConfig) -> Result<(Vec<Episode>, RecordStats)> {
+    config.check()?;
     let task = Task::new(config.task.clone())?;
     let base = |default: HardwareUnit| config.arm.unit.clone().unwrap_or(default);
     match config.source {
@@ -567,4 +636,70 @@ pub fn record_to_file(config: &RecordConfig, path: impl AsRef<Path>) -> Result<R
     write_episodes(path, &episodes)?;
     stats.wall_time_s += t0.elapsed().as_secs_f64();
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::str::FromStr;
+
+    #[test]
+    fn layout_names_round_trip() {
+        for (m, name) in LayoutMode::ALL.into_iter().zip(LayoutMode::NAMES) {
+            assert_eq!(m.to_string(), *name);
+            assert_eq!(LayoutMode::from_str(name).unwrap(), m);
+            assert_eq!(serde_json::to_value(m).unwrap(), *name);
+        }
+        assert!(LayoutMode::from_str("sideways").is_err());
+    }
+
+    #[test]
+    fn sizes_have_ranges_checked_before_any_work() {
+        RecordConfig::default().check().unwrap();
+        let name_of = |c: RecordConfig| match c.check() {
+            Err(Error::Core(space_core::Error::OutOfRange { name, .. })) => name,
+            other => panic!("{other:?}"),
+        };
+        for n in [0, 10_001, 100_000_000, usize::MAX] {
+            let c = RecordConfig {
+                episodes: n,
+                ..Default::default()
+            };
+            assert_eq!(name_of(c.clone()), "episodes");
+            // record() refuses it without reserving anything.
+            assert!(record(&c).is_err());
+        }
+        for t in [0, 257, usize::MAX] {
+            let c = RecordConfig {
+                threads: t,
+                ..Default::default()
+            };
+            assert_eq!(name_of(c), "threads");
+        }
+        for units in [0, 1001, usize::MAX] {
+            let c = RecordConfig {
+                fleet: Some(Fleet {
+                    units,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            };
+            assert_eq!(name_of(c), "fleet.units");
+        }
+        for spread in [-0.1, 1.5, f64::NAN] {
+            let c = RecordConfig {
+                fleet: Some(Fleet {
+                    spread,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            };
+            assert_eq!(name_of(c), "fleet.spread");
+        }
+        let c = RecordConfig {
+            arm: ArmSpec::default().with_rate_hz(1e5),
+            ..Default::default()
+        };
+        assert_eq!(name_of(c), "control_rate_hz");
+    }
 }
