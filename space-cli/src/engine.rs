@@ -9,10 +9,10 @@ use anyhow::{Context, Result};
 use rand::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use space_core::calib::{CalibParams, CalibrationData};
+use space_core::calib::{CalibrationData, ValidCalibParams};
 use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
 use space_core::{
-    Action, ActionAdapter, ActionTarget, AdapterParams, Arm, Policy, RotationConvention, UpdateRule,
+    Action, ActionAdapter, ActionTarget, Arm, Policy, RotationConvention, ValidAdapterParams,
 };
 use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
@@ -29,8 +29,8 @@ fn task_env(robot: RobotKind, task: &Task, spec: &ArmSpec) -> Result<AnyTaskEnv>
 /// jittered by `seed`), and the adapter fit.
 fn calibrate(
     env: &mut AnyTaskEnv,
-    calib: &CalibParams,
-    adapter: &AdapterParams,
+    calib: &ValidCalibParams,
+    adapter: ValidAdapterParams,
     seed: u64,
 ) -> Result<(ActionAdapter, CalibrationData)> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -167,9 +167,16 @@ pub enum ExecutorKind {
 }
 
 impl ExecutorKind {
-    /// Every executor's name, for messages.
-    pub const NAMES: &'static str =
-        "command, adapter, adapter-offline, adapter-online, raw, accumulate, gain-tuned";
+    /// Every executor's name (as on the command line and in results.json).
+    pub const NAMES: &'static [&'static str] = &[
+        "command",
+        "adapter",
+        "adapter-offline",
+        "adapter-online",
+        "raw",
+        "accumulate",
+        "gain-tuned",
+    ];
 
     /// The executor called `s` (see [`ExecutorKind::NAMES`]).
     pub fn parse(s: &str) -> Option<Self> {
@@ -209,6 +216,23 @@ impl ExecutorKind {
     }
 }
 
+impl std::fmt::Display for ExecutorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ExecutorKind {
+    type Err = space_core::Error;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Self::parse(s).ok_or_else(|| space_core::Error::UnknownName {
+            kind: "executor",
+            name: s.into(),
+            known: Self::NAMES.join(", "),
+        })
+    }
+}
+
 /// One evaluation condition: where, what task, which executor, how many.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EvalSetting {
@@ -223,11 +247,11 @@ pub struct EvalSetting {
     /// Executor parameters (actions executed per chunk).
     pub exec: ExecParams,
     /// The calibration motion before the rollouts.
-    pub calib: CalibParams,
+    pub calib: ValidCalibParams,
     /// Seed of the calibration motion.
     pub calib_seed: u64,
     /// Adapter parameters (LMS step, ...).
-    pub adapter: AdapterParams,
+    pub adapter: ValidAdapterParams,
     /// Rollouts in the whole evaluation (all shards).
     pub rollouts: usize,
     /// Seed of rollout 0 (rollout i uses seed + i and layout i mod 10).
@@ -318,10 +342,10 @@ pub const GAIN_GRID_KP: [f64; 4] = [2.0, 4.0, 6.0, 8.0];
 /// See [`GAIN_GRID_KP`].
 pub const GAIN_GRID_KD: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
 
-fn adapter_params(setting: &EvalSetting) -> AdapterParams {
+fn adapter_params(setting: &EvalSetting) -> ValidAdapterParams {
     let mut p = setting.adapter;
     if setting.executor == ExecutorKind::AdapterOffline {
-        p.update = UpdateRule::Frozen;
+        p = p.frozen();
     }
     p
 }
@@ -335,7 +359,7 @@ pub fn prepare(
     let params = adapter_params(setting);
     match setting.executor {
         ExecutorKind::AdapterOnline => Ok((
-            Some(ActionAdapter::identity(params.check()?)),
+            Some(ActionAdapter::identity(params)),
             setting.arm.clone(),
             None,
         )),
@@ -346,7 +370,7 @@ pub fn prepare(
                 .unwrap_or(std::path::Path::new(""));
             let saved = ActionAdapter::load(path)
                 .with_context(|| format!("cannot load the adapter {}", path.display()))?;
-            let adapter = ActionAdapter::new(*saved.w0(), *saved.b0(), params.check()?);
+            let adapter = ActionAdapter::new(*saved.w0(), *saved.b0(), params);
             let summary = CalibSummary {
                 w0_diag: std::array::from_fn(|i| adapter.w0()[(i, i)]),
                 b0: std::array::from_fn(|i| adapter.b0()[i]),
@@ -356,7 +380,7 @@ pub fn prepare(
         }
         ExecutorKind::Adapter | ExecutorKind::AdapterOffline => {
             let mut env = task_env(setting.robot, &task, &setting.arm)?;
-            let (adapter, _) = calibrate(&mut env, &setting.calib, &params, setting.calib_seed)?;
+            let (adapter, _) = calibrate(&mut env, &setting.calib, params, setting.calib_seed)?;
             let summary = CalibSummary {
                 w0_diag: std::array::from_fn(|i| adapter.w0()[(i, i)]),
                 b0: std::array::from_fn(|i| adapter.b0()[i]),
@@ -367,7 +391,7 @@ pub fn prepare(
         ExecutorKind::GainTuned => {
             // The calibration data on the deployed gains is the reference.
             let mut env = task_env(setting.robot, &task, &setting.arm)?;
-            let (_, data) = calibrate(&mut env, &setting.calib, &params, setting.calib_seed)?;
+            let (_, data) = calibrate(&mut env, &setting.calib, params, setting.calib_seed)?;
             let grid: Vec<(f64, f64)> = GAIN_GRID_KP
                 .iter()
                 .flat_map(|&kp| GAIN_GRID_KD.iter().map(move |&kd| (kp, kd)))

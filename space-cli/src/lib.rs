@@ -31,6 +31,7 @@ pub mod demo;
 pub mod engine;
 pub mod eval;
 pub mod experiments;
+mod flags;
 pub mod merge;
 pub mod output;
 mod plot;

@@ -2,6 +2,7 @@
 //! one robot/unit, then replay them on another by their commands and by their
 //! state deltas through a freshly calibrated adapter.
 
+use crate::flags;
 use crate::output::{spinner, write_results};
 use crate::sim::{Robot, RobotArgs};
 use crate::teleop::{record_teleop_episodes, replay_on, EpisodeResult};
@@ -12,6 +13,8 @@ use rand::SeedableRng;
 use serde::Serialize;
 use space_core::calib::CalibParams;
 use space_core::dataset::{read_episodes, write_episodes, Episode};
+use space_core::RangeSpec;
+use space_sim::unit::UnitPreset;
 use space_sim::HardwareUnit;
 use std::path::PathBuf;
 
@@ -21,17 +24,17 @@ pub struct ReplayArgs {
     /// The deployed robot (replays run here).
     #[command(flatten)]
     robot: RobotArgs,
-    /// Recording robot as `robot:unit` (e.g. `ur5:ur5-unit-1`), used unless --dataset is given.
+    /// Recording robot as `robot:unit` (robot fr3 or ur5, unit a hardware
+    /// unit preset of it; e.g. `ur5:ur5-unit-1`), used unless --dataset is given.
     #[arg(long, default_value = "fr3:fr3-unit-1")]
-    from: String,
+    from: FromArg,
     /// Replay these recorded episodes (MCAP) instead of recording new ones.
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// Episodes to record.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, help = flags::help("Episodes to record", &EPISODES))]
     episodes: usize,
-    /// Waypoints per recorded episode.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5,
+          help = flags::help("Waypoints per recorded episode", &WAYPOINTS))]
     waypoints: usize,
     /// Seed (waypoints, calibration, sensor noise).
     #[arg(long, default_value_t = 0)]
@@ -52,37 +55,69 @@ struct ReplayResults<'a> {
     episodes: Vec<EpisodeResult>,
 }
 
-fn parse_from(from: &str) -> Result<(Robot, HardwareUnit)> {
-    let (robot, unit) = from.split_once(':').unwrap_or((from, ""));
-    let robot = match robot {
-        "fr3" => Robot::Fr3,
-        "ur5" => Robot::Ur5,
-        other => usage!("--from: unknown robot `{other}`: use fr3:<unit> or ur5:<unit>"),
-    };
-    let unit = if unit.is_empty() {
-        match robot {
-            Robot::Fr3 => HardwareUnit::fr3_unit_1(),
-            Robot::Ur5 => HardwareUnit::ur5_unit_1(),
+/// Valid numbers of recorded teleoperation episodes.
+const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 1000);
+/// Valid numbers of waypoints per episode (drawn up front).
+const WAYPOINTS: RangeSpec<usize> = RangeSpec::new(1, 1000);
+
+/// `--from robot[:unit]`: the recording robot and unit (default: its unit 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct FromArg {
+    robot: Robot,
+    unit: Option<UnitPreset>,
+}
+
+impl std::str::FromStr for FromArg {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let (robot, unit) = s.split_once(':').unwrap_or((s, ""));
+        let robot: Robot = robot
+            .parse()
+            .map_err(|e| format!("{e} (use ROBOT[:UNIT], e.g. ur5:ur5-unit-1)"))?;
+        let unit = if unit.is_empty() {
+            None
+        } else {
+            let u: UnitPreset = unit.parse().map_err(|e| format!("{e}"))?;
+            if !u.fits(robot) {
+                return Err(format!("{u} is not a unit of the {robot}"));
+            }
+            Some(u)
+        };
+        Ok(Self { robot, unit })
+    }
+}
+
+impl std::fmt::Display for FromArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.unit {
+            Some(u) => write!(f, "{}:{u}", self.robot),
+            None => write!(f, "{}", self.robot),
         }
-    } else {
-        match HardwareUnit::preset(unit) {
-            Ok(u) => u,
-            Err(e) => usage!("--from: {e}"),
-        }
-    };
-    Ok((robot, unit))
+    }
+}
+
+impl Serialize for FromArg {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl FromArg {
+    /// The robot and its unit.
+    fn resolve(self) -> (Robot, HardwareUnit) {
+        let unit = self.unit.unwrap_or(self.robot.default_unit());
+        (self.robot, unit.unit())
+    }
 }
 
 /// Run `space replay`.
 pub fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
-    if args.dataset.is_none() && args.episodes == 0 {
-        usage!("--episodes must be at least 1");
+    if args.dataset.is_none() {
+        flags::check("--episodes", &EPISODES, args.episodes)?;
+        flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;
     }
-    if args.dataset.is_none() && args.waypoints == 0 {
-        usage!("--waypoints must be at least 1");
-    }
-    let from = parse_from(&args.from)?;
+    let from = args.from.resolve();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
@@ -92,7 +127,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
             let (src_robot, src_unit) = from;
             let pb = spinner(args.episodes as u64, "recording");
             let eps = record_teleop_episodes(
-                src_robot.into(),
+                src_robot,
                 &src_unit,
                 spec.plant,
                 args.episodes,
@@ -111,7 +146,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     }
     let pb = spinner(episodes.len() as u64 + 1, "replaying");
     let (results, adapter) = replay_on(
-        robot.into(),
+        robot,
         &spec,
         &episodes,
         &CalibParams::default(),
@@ -138,7 +173,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
             args.dataset
                 .as_ref()
                 .map(|p| p.display().to_string())
-                .unwrap_or_else(|| args.from.clone()),
+                .unwrap_or_else(|| args.from.to_string()),
             args.robot.robot,
             spec.unit
                 .as_ref()

@@ -34,19 +34,16 @@ pub struct ReproduceArgs {
     /// Run only these experiments (ids: replay, calib-traj, cotrain,
     /// zero-shot, hand, unit, many-units, rate, payload, kp, raw, ablation,
     /// alternatives); repeatable.
-    #[arg(long = "only")]
+    #[arg(long = "only", value_parser = clap::builder::PossibleValuesParser::new(crate::experiments::ids()))]
     only: Vec<String>,
-    /// Override the rollouts per condition.
-    #[arg(long)]
+    #[arg(long, help = crate::flags::help("Override the rollouts per condition", &crate::eval::ROLLOUTS))]
     rollouts: Option<usize>,
-    /// Override the number of training seeds.
-    #[arg(long)]
+    #[arg(long, help = crate::flags::help("Override the number of training seeds", &crate::train::TRAINING_SEEDS))]
     seeds: Option<usize>,
     /// Base seed of everything.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Worker threads; default: all cores.
-    #[arg(long)]
+    #[arg(long, help = crate::flags::help("Worker threads; default: all cores", &space_core::range::WORKER_THREADS))]
     threads: Option<usize>,
     /// Run only shard i of n of the experiments, e.g. `0/4`; combine the
     /// output folders with `space merge`.
@@ -101,15 +98,11 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         Preset::quick()
     };
     if let Some(r) = args.rollouts {
-        if r == 0 {
-            usage!("--rollouts must be at least 1");
-        }
+        crate::flags::check("--rollouts", &crate::eval::ROLLOUTS, r)?;
         preset = preset.with_rollouts(r);
     }
     if let Some(s) = args.seeds {
-        if s == 0 {
-            usage!("--seeds must be at least 1");
-        }
+        crate::flags::check("--seeds", &crate::train::TRAINING_SEEDS, s)?;
         preset.seeds = s;
     }
     for o in &args.only {

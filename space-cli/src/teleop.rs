@@ -8,7 +8,7 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use space_core::calib::CalibParams;
 use space_core::dataset::{Episode, EpisodeMeta};
-use space_core::{ActionAdapter, AdapterParams};
+use space_core::{ActionAdapter, ValidAdapterParams};
 use space_sim::replay::{self, ReplayError, TeleopParams};
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::{AnyArm, HardwareUnit, RobotKind};
@@ -40,12 +40,10 @@ pub fn record_teleop_episodes(
     rng: &mut rand_chacha::ChaCha8Rng,
     progress: &dyn Fn(),
 ) -> Result<Vec<Episode>> {
-    let src_spec = ArmSpec {
-        unit: Some(unit.clone()),
-        seed: seed.wrapping_add(1),
-        plant,
-        ..Default::default()
-    };
+    let src_spec = ArmSpec::default()
+        .with_unit(unit.clone())
+        .with_seed(seed.wrapping_add(1))
+        .with_plant(plant);
     let mut arm = AnyArm::new(robot, &src_spec)?;
     let mut eps = Vec::new();
     for i in 0..n {
@@ -83,12 +81,18 @@ pub fn replay_on(
     rng: &mut rand_chacha::ChaCha8Rng,
     progress: &dyn Fn(),
 ) -> Result<(Vec<EpisodeResult>, ActionAdapter)> {
+    let calib = calib.check()?;
     let mut arm = AnyArm::new(robot, spec)?;
-    let (mut adapter, _) =
-        replay::calibrate(&mut arm, calib, &AdapterParams::default(), rng, |a, _| {
+    let (mut adapter, _) = replay::calibrate(
+        &mut arm,
+        &calib,
+        ValidAdapterParams::default(),
+        rng,
+        |a, _| {
             a.reset_home()
                 .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
-        })?;
+        },
+    )?;
     progress();
     let mut out = Vec::new();
     for ep in episodes {

@@ -40,14 +40,7 @@ fn main() {
             },
             false,
         ),
-        (
-            "fr3-30hz",
-            ArmSpec {
-                control_rate_hz: 30.0,
-                ..Default::default()
-            },
-            false,
-        ),
+        ("fr3-30hz", ArmSpec::default().with_rate_hz(30.0), false),
         (
             "fr3-kp0.5",
             ArmSpec {
@@ -90,9 +83,10 @@ fn replay_all<const N: usize>(
     eps: &[Episode],
 ) -> (u32, u32, f64, f64) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let (calib, params) = (CalibParams::default(), AdapterParams::default());
+    let calib = CalibParams::default().check().unwrap();
+    let params = AdapterParams::default().check().unwrap();
     let (mut adapter, _) =
-        calibrate_at_home(env.embodiment_mut(), &calib, &params, &mut rng).unwrap();
+        calibrate_at_home(env.embodiment_mut(), &calib, params, &mut rng).unwrap();
     let (mut c_ok, mut d_ok, mut c_err, mut d_err) = (0, 0, 0.0, 0.0);
     for ep in eps {
         let c = replay_commands(env, ep, ep.meta.seed + 1000).unwrap();

@@ -30,41 +30,19 @@
 //! ```
 
 use rand::Rng;
-use serde::{Deserialize, Serialize};
-use space_core::calib::{CalibParams, CalibrationData};
+use space_core::calib::{CalibrationData, ValidCalibParams};
 use space_core::dataset::ControllerInfo;
-use space_core::{ActionAdapter, AdapterParams, Arm, ArmTick, CommandLimits, Pose, Vec6};
+use space_core::{ActionAdapter, Arm, ArmTick, CommandLimits, Pose, ValidAdapterParams, Vec6};
 
 use crate::arm::{ArmObs, FR3_HOME, UR5_HOME};
 use crate::controller::Controller;
 use crate::faults::{FaultEvent, FaultPlan};
 use crate::rapier::RapierPlantConfig;
-use crate::robots::{self, ArmSpec, Fr3Arm, Ur5Arm};
+use crate::robots::{self, ArmSpec, Fr3Arm, RobotKind, Ur5Arm};
 use crate::tasks::{Embodiment, EmbodimentInfo, Scene, Task, TaskEnv};
 use crate::{Error, HardwareUnit, Result};
 
-/// The two simulated robot models.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RobotKind {
-    /// The Franka FR3 (7 joints).
-    Fr3,
-    /// The Universal Robots UR5 (6 joints).
-    Ur5,
-}
-
 impl RobotKind {
-    /// Both robots, FR3 first.
-    pub const ALL: [RobotKind; 2] = [RobotKind::Fr3, RobotKind::Ur5];
-
-    /// `"fr3"` or `"ur5"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Fr3 => "fr3",
-            Self::Ur5 => "ur5",
-        }
-    }
-
     /// Number of arm joints: 7 or 6.
     pub fn joints(self) -> usize {
         match self {
@@ -79,12 +57,6 @@ impl RobotKind {
             Self::Fr3 => HardwareUnit::fr3_unit_1(),
             Self::Ur5 => HardwareUnit::ur5_unit_1(),
         }
-    }
-}
-
-impl std::fmt::Display for RobotKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
     }
 }
 
@@ -350,8 +322,8 @@ impl TaskEnv<AnyArm> {
     /// adapter; see [`crate::replay::calibrate`].
     pub fn calibrate<R: Rng + ?Sized>(
         &mut self,
-        calib: &CalibParams,
-        adapter: &AdapterParams,
+        calib: &ValidCalibParams,
+        adapter: ValidAdapterParams,
         rng: &mut R,
     ) -> Result<(ActionAdapter, CalibrationData)> {
         crate::replay::calibrate(self.embodiment_mut(), calib, adapter, rng, |a, _| {

@@ -15,8 +15,9 @@ pub mod robots;
 pub mod tasks;
 pub mod unit;
 
-pub use any::{AnyArm, AnyArmObs, AnyTaskEnv, RobotKind};
+pub use any::{AnyArm, AnyArmObs, AnyTaskEnv};
 pub use error::{Error, Result};
 pub use faults::FaultPlan;
 pub use model::{ChainSpec, GripperInertia, NominalModel, RobotModel};
+pub use robots::RobotKind;
 pub use unit::HardwareUnit;

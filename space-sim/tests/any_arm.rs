@@ -2,7 +2,7 @@
 //! and the same numbers as the concrete arm types, bit for bit.
 
 use rand::SeedableRng;
-use space_core::calib::CalibParams;
+use space_core::calib::{CalibParams, ValidCalibParams};
 use space_core::exec::{ExecParams, Execution, Executor};
 use space_core::{AdapterParams, Arm};
 use space_sim::robots::ArmSpec;
@@ -11,12 +11,14 @@ use space_sim::tasks::rollout::{rollout, RolloutOptions, RolloutOutcome};
 use space_sim::tasks::{Task, TaskEnv, TaskKind};
 use space_sim::{AnyArm, AnyTaskEnv, RobotKind};
 
-fn small_calib() -> CalibParams {
+fn small_calib() -> ValidCalibParams {
     CalibParams {
         trajectories: 3,
         steps: 20,
         ..Default::default()
     }
+    .check()
+    .unwrap()
 }
 
 /// Calibrate, then replay a recorded teleop episode by Δp + adapter: the
@@ -29,7 +31,7 @@ fn calibrate_and_replay<A: Arm>(
     let (mut adapter, _) = space_sim::replay::calibrate(
         arm,
         &small_calib(),
-        &AdapterParams::default(),
+        AdapterParams::default().check().unwrap(),
         &mut rng,
         |a, _| reset(a).map_err(|e| space_core::Error::arm_fault("the reset to home", e)),
     )
@@ -46,10 +48,7 @@ fn calibrate_and_replay<A: Arm>(
 
 #[test]
 fn any_arm_runs_the_calibration_and_a_replay_on_both_robots_like_the_concrete_arms() {
-    let spec = ArmSpec {
-        seed: 3,
-        ..Default::default()
-    };
+    let spec = ArmSpec::default().with_seed(3);
     for kind in RobotKind::ALL {
         let mut any = AnyArm::new(kind, &spec).unwrap();
         assert_eq!(any.kind(), kind);
@@ -110,7 +109,11 @@ fn any_task_env_rolls_the_expert_out_on_both_robots_like_the_concrete_envs() {
         env.reset_eval(0, 1).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
         let (adapter, data) = env
-            .calibrate(&small_calib(), &AdapterParams::default(), &mut rng)
+            .calibrate(
+                &small_calib(),
+                AdapterParams::default().check().unwrap(),
+                &mut rng,
+            )
             .unwrap();
         assert_eq!(data.trajectories.len(), 3);
         assert!(adapter.w0()[(0, 0)] > 0.2);

@@ -21,9 +21,9 @@ const N: u64 = 3;
 
 fn calibrate(env: &mut TaskEnv<Fr3Arm>) -> ActionAdapter {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let calib = CalibParams::default();
-    let params = AdapterParams::default();
-    let (adapter, _) = calibrate_at_home(env.embodiment_mut(), &calib, &params, &mut rng).unwrap();
+    let calib = CalibParams::default().check().unwrap();
+    let params = AdapterParams::default().check().unwrap();
+    let (adapter, _) = calibrate_at_home(env.embodiment_mut(), &calib, params, &mut rng).unwrap();
     adapter
 }
 
@@ -108,11 +108,5 @@ fn on_unit_2_commands_fail_and_deltas_through_the_adapter_do_not() {
 
 #[test]
 fn at_30_hz_commands_fail_and_deltas_through_the_adapter_do_not() {
-    check_elsewhere(
-        "30 Hz",
-        &ArmSpec {
-            control_rate_hz: 30.0,
-            ..Default::default()
-        },
-    );
+    check_elsewhere("30 Hz", &ArmSpec::default().with_rate_hz(30.0));
 }

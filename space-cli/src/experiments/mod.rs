@@ -48,10 +48,11 @@ use crate::preset::Preset;
 use crate::results::{mean, Experiment, Pooled, Row};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
-use space_core::calib::CalibParams;
+use space_core::calib::ValidCalibParams;
 use space_core::exec::ExecParams;
-use space_core::{ActionTarget, AdapterParams};
+use space_core::{ActionTarget, ValidAdapterParams};
 use space_policy::TrainConfig;
+use space_sim::arm::SimArmConfig;
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{RecordConfig, Source};
 use space_sim::tasks::{TaskConfig, TaskKind};
@@ -245,7 +246,7 @@ impl Runner {
             robot: RobotKind::Fr3,
             arm: ArmSpec {
                 plant: PlantKind::Rapier,
-                seed: self.seed,
+                config: SimArmConfig::seeded(self.seed),
                 unit: Some(match deploy.unit {
                     Unit::One => HardwareUnit::fr3_unit_1(),
                     Unit::Two => HardwareUnit::fr3_unit_2(),
@@ -255,9 +256,9 @@ impl Runner {
             task: TaskConfig::new(task),
             executor,
             exec: ExecParams::default(),
-            calib: CalibParams::default(),
+            calib: ValidCalibParams::default(),
             calib_seed: self.seed.wrapping_add(77),
-            adapter: AdapterParams::default(),
+            adapter: ValidAdapterParams::default(),
             rollouts: if deploy.ablation_rollouts {
                 self.preset.ablation_rollouts
             } else {
@@ -269,7 +270,7 @@ impl Runner {
             adapter_file: None,
             faults: FaultPlan::default(),
         };
-        s.arm.control_rate_hz = deploy.rate_hz;
+        s.arm.config.control_rate_hz = deploy.rate_hz;
         s.arm.kp_scale = deploy.kp_scale;
         if let Some(kg) = deploy.object_mass_kg {
             s.task.object_mass = Some(kg);

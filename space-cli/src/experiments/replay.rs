@@ -37,7 +37,7 @@ fn target(r: &Runner, unit: HardwareUnit) -> ArmSpec {
     ArmSpec {
         unit: Some(unit),
         plant: PlantKind::Rapier,
-        seed: r.seed().wrapping_add(9),
+        config: space_sim::arm::SimArmConfig::seeded(r.seed().wrapping_add(9)),
         ..Default::default()
     }
 }
