@@ -24,6 +24,8 @@
 //! Either robot (FR3 or UR5) is a [`space_sim::AnyArm`] /
 //! [`space_sim::AnyTaskEnv`], chosen once from the `--robot` flag.
 
+#![forbid(unsafe_code)]
+
 pub mod cache;
 pub mod calibrate;
 mod config;

@@ -9,6 +9,8 @@
 //! resumable) and `merge` (sharded runs); `demo` shows the executors on
 //! `space-core`'s scripted linear arm.
 
+#![forbid(unsafe_code)]
+
 use clap::{Parser, Subcommand};
 use space_cli::{calibrate, demo, eval, merge, record, replay, reproduce, train, UsageError};
 use std::process::ExitCode;
