@@ -64,6 +64,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Pose, RotationConvention, Vec6};
 
+mod chunk_guard;
 mod format;
 mod reader;
 mod writer;

@@ -1,0 +1,497 @@
+//! Tests of the action adapter: parameter ranges, the least-squares fit,
+//! the update rules and the observe/adapt cycle.
+
+use super::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Uniform};
+
+fn rand_vec6(rng: &mut ChaCha8Rng, lin: f64, ang: f64) -> Vec6 {
+    let n = Normal::new(0.0, 1.0).unwrap();
+    let mut v = Vec6::zeros();
+    for i in 0..6 {
+        v[i] = n.sample(rng) * if i < 3 { lin } else { ang };
+    }
+    v
+}
+
+/// A well-conditioned "robot inverse": W = A⁻¹ for A near 0.5 I with coupling.
+fn known_w_b(rng: &mut ChaCha8Rng) -> (Mat6, Vec6) {
+    let u = Uniform::new(-0.3, 0.3).unwrap();
+    let mut w = Mat6::identity() * 2.0;
+    for r in 0..6 {
+        for c in 0..6 {
+            w[(r, c)] += u.sample(rng);
+        }
+    }
+    let b = Vec6::new(0.001, -0.002, 0.01, 0.003, 0.0, -0.004);
+    (w, b)
+}
+
+#[test]
+fn fit_recovers_known_map_from_noisy_pairs() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (w, b) = known_w_b(&mut rng);
+    let mut ls = LeastSquares::new();
+    for _ in 0..500 {
+        let d = rand_vec6(&mut rng, 0.005, 0.01);
+        // command noise 1e-5 (m / rad)
+        let u = w * d + b + rand_vec6(&mut rng, 1e-5, 1e-5);
+        ls.push(&d, &u);
+    }
+    let fit = ls.fit(0.0).unwrap();
+    // Tolerance: with σ_u = 1e-5, σ_Δp = 5e-3 / 1e-2 and 500 pairs the
+    // standard error of a W entry is ≈ σ_u / (σ_Δp √n) ≤ 1e-4; allow 10×.
+    let err_w = (fit.w - w).abs().max();
+    let err_b = (fit.b - b).abs().max();
+    assert!(err_w < 1e-3, "W error {err_w}");
+    assert!(err_b < 1e-5, "b error {err_b}");
+    assert_eq!(fit.pairs, 500);
+    assert!(
+        fit.rmse.max() < 2e-5 && fit.rmse.min() > 5e-6,
+        "{}",
+        fit.rmse
+    );
+}
+
+#[test]
+fn fit_exact_data_is_exact() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (w, b) = known_w_b(&mut rng);
+    let pairs: Vec<(Vec6, Vec6)> = (0..100)
+        .map(|_| {
+            let d = rand_vec6(&mut rng, 0.005, 0.01);
+            (d, w * d + b)
+        })
+        .collect();
+    let params = AdapterParams::default().check().unwrap();
+    let (a, fit) = ActionAdapter::calibrate(pairs.iter().map(|(d, u)| (d, u)), params).unwrap();
+    assert!((a.w() - w).abs().max() < 1e-9);
+    assert!((a.b() - b).abs().max() < 1e-11);
+    // The residual comes from the co-moments, whose cancellation floor is
+    // ≈ sqrt(ε · var(u)) ≈ 1e-10 here.
+    assert!(fit.rmse.max() < 1e-8, "{}", fit.rmse);
+}
+
+#[test]
+fn fit_rejects_non_finite_with_count() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let (w, b) = known_w_b(&mut rng);
+    let mut ls = LeastSquares::new();
+    for i in 0..60 {
+        let mut d = rand_vec6(&mut rng, 0.005, 0.01);
+        let u = w * d + b;
+        if i % 10 == 0 {
+            d[2] = f64::NAN;
+        }
+        if i % 10 == 1 {
+            d[4] = f64::INFINITY;
+        }
+        ls.push(&d, &u);
+    }
+    assert_eq!(ls.rejected(), 12);
+    let fit = ls.fit(0.0).unwrap();
+    assert_eq!(fit.rejected, 12);
+    assert!((fit.w - w).abs().max() < 1e-9);
+}
+
+#[test]
+fn fit_too_few_pairs() {
+    let mut ls = LeastSquares::new();
+    for _ in 0..6 {
+        ls.push(&Vec6::repeat(0.001), &Vec6::repeat(0.002));
+    }
+    ls.push(&Vec6::repeat(f64::NAN), &Vec6::zeros());
+    match ls.fit(0.0) {
+        Err(Error::TooFewPairs {
+            needed,
+            got,
+            rejected,
+        }) => {
+            assert_eq!((needed, got, rejected), (7, 6, 1));
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn fit_names_unexcited_directions() {
+    // Only linear x and angular z move.
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut ls = LeastSquares::new();
+    for _ in 0..100 {
+        let mut d = Vec6::zeros();
+        d[0] = rng.random_range(-0.01..0.01);
+        d[5] = rng.random_range(-0.02..0.02);
+        ls.push(&d, &(d * 2.0));
+    }
+    let err = ls.fit(0.0).unwrap_err();
+    let msg = err.to_string();
+    match err {
+        Error::RankDeficient {
+            rank,
+            pairs,
+            unexcited,
+        } => {
+            assert_eq!(rank, 2);
+            assert_eq!(pairs, 100);
+            // The unexcited directions are the y, z, rx, ry axes.
+            assert_eq!(unexcited.matches('[').count(), 4);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(msg.contains("only 2 of 6"), "{msg}");
+    // With a ridge term it fits and leaves unexcited columns at zero.
+    let fit = ls.fit(1e-9).unwrap();
+    assert!((fit.w[(0, 0)] - 2.0).abs() < 1e-2);
+    assert!(fit.w[(1, 1)].abs() < 1e-9);
+}
+
+/// Found by the `adapter_update` fuzzer: a subnormal ridge term (valid:
+/// finite and >= 0) on unexcited data gave `1 / (ridge · n) = inf` and a
+/// NaN `W`, returned as a successful fit.
+#[test]
+fn fit_that_overflows_is_an_error() {
+    let mut ls = LeastSquares::new();
+    for _ in 0..35 {
+        ls.push(&Vec6::zeros(), &Vec6::zeros());
+    }
+    let ridge = f64::from_bits(0x100); // ≈ 1.3e-321
+    assert!(matches!(ls.fit(ridge), Err(Error::NonFinite { .. })));
+    // A normal ridge still fits such data (to W = 0).
+    assert_eq!(ls.fit(1e-9).unwrap().w, Mat6::zeros());
+    // Huge (finite) pairs: an error or a finite fit, never a non-finite one.
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for (lin, gain) in [
+        (1e-150, 1e300),
+        (1e150, 1e150),
+        (1e-300, 1e10),
+        (1.0, 1e308),
+    ] {
+        let mut ls = LeastSquares::new();
+        for _ in 0..20 {
+            let d = rand_vec6(&mut rng, lin, lin);
+            ls.push(&d, &(d * gain));
+        }
+        if let Ok(fit) = ls.fit(0.0) {
+            let all = fit
+                .w
+                .iter()
+                .chain(fit.b.iter())
+                .chain(fit.information_inverse.iter());
+            assert!(all.copied().all(f64::is_finite), "{lin} {gain}: {}", fit.w);
+        }
+    }
+}
+
+#[test]
+fn fit_all_zero_and_duplicated_rows() {
+    let mut ls = LeastSquares::new();
+    for _ in 0..50 {
+        ls.push(&Vec6::zeros(), &Vec6::zeros());
+    }
+    assert!(matches!(
+        ls.fit(0.0),
+        Err(Error::RankDeficient { rank: 0, .. })
+    ));
+    let mut ls = LeastSquares::new();
+    let d = Vec6::new(0.001, 0.002, 0.0, 0.0, 0.01, 0.0);
+    for _ in 0..50 {
+        ls.push(&d, &d);
+    }
+    assert!(matches!(
+        ls.fit(0.0),
+        Err(Error::RankDeficient { rank: 0, .. })
+    ));
+}
+
+#[test]
+fn lms_matches_paper_update_exactly() {
+    let params = AdapterParams::default().check().unwrap();
+    let w0 = Mat6::identity() * 1.5;
+    let b0 = Vec6::new(0.0, 0.0, 0.01, 0.0, 0.0, 0.0);
+    let mut a = ActionAdapter::new(w0, b0, params);
+    let obs = Vec6::new(0.004, -0.001, 0.002, 0.01, 0.0, -0.003);
+    let u = Vec6::new(0.01, 0.0, 0.01, 0.02, 0.0, 0.0);
+    a.observe(&obs, &u);
+    let e = w0 * obs + b0 - u;
+    let w1 = w0 - 0.2 * e * obs.transpose();
+    let b1 = b0 - 0.2 * e;
+    assert!((a.w() - w1).abs().max() < 1e-16);
+    assert!((a.b() - b1).abs().max() < 1e-16);
+}
+
+/// Drive the adapter on a linear plant Δp = A u + c and return the steps
+/// it took to get the commanded-vs-needed bias within 10 %.
+fn steps_to_track_bias_step(rule: UpdateRule) -> usize {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    // Plant: achieves half the command, then a payload adds a sag of
+    // -1 cm per tick in z (c_z jumps from 0 to -0.01 * 0.5).
+    let a_mat = Mat6::identity() * 0.5;
+    let w_true = Mat6::identity() * 2.0;
+    let params = AdapterParams {
+        update: rule,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let mut ad = ActionAdapter::new(w_true, Vec6::zeros(), params);
+    let c = Vec6::new(0.0, 0.0, -0.005, 0.0, 0.0, 0.0);
+    // The bias that cancels the sag: b_z = -W c = 0.01.
+    let b_needed = -(w_true * c)[2];
+    for t in 0..2000 {
+        let target = rand_vec6(&mut rng, 0.005, 0.01);
+        let u = ad.command(&target);
+        let obs = a_mat * u + c;
+        ad.observe(&obs, &u);
+        if (ad.b()[2] - b_needed).abs() < 0.1 * b_needed {
+            return t + 1;
+        }
+    }
+    usize::MAX
+}
+
+#[test]
+fn lms_tracks_step_change_in_bias() {
+    // Measured: LMS with μ = 0.2 gets b_z within 10 % of the new bias in
+    // 11 steps (the bias channel contracts by ≈ (1 − μ) per step: 0.8^11 ≈ 0.09).
+    let n = steps_to_track_bias_step(UpdateRule::Lms { mu: 0.2 });
+    eprintln!("LMS: {n} steps");
+    assert!((9..=14).contains(&n), "LMS took {n} steps");
+    let n = steps_to_track_bias_step(UpdateRule::Nlms { mu: 0.2, eps: 0.0 });
+    assert!((9..=14).contains(&n), "NLMS took {n} steps");
+    let n = steps_to_track_bias_step(UpdateRule::rls(0.95));
+    assert!(n <= 10, "RLS took {n} steps");
+}
+
+#[test]
+fn rls_from_identity_converges_to_true_map() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (w, b) = known_w_b(&mut rng);
+    let a_mat = w.try_inverse().unwrap();
+    let params = AdapterParams {
+        update: UpdateRule::Rls {
+            forgetting: 1.0,
+            initial_covariance: 1e6,
+            max_covariance_trace: 1e9,
+        },
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let mut ad = ActionAdapter::identity(params);
+    for _ in 0..200 {
+        let u = rand_vec6(&mut rng, 0.01, 0.02);
+        let obs = a_mat * (u - b);
+        ad.observe(&obs, &u);
+    }
+    assert!(
+        (ad.w() - w).abs().max() < 1e-3,
+        "{}",
+        (ad.w() - w).abs().max()
+    );
+    assert!((ad.b() - b).abs().max() < 1e-5);
+}
+
+#[test]
+fn reset_is_bit_identical() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (w, b) = known_w_b(&mut rng);
+    for rule in [
+        UpdateRule::Lms { mu: 0.2 },
+        UpdateRule::Nlms { mu: 0.5, eps: 1e-6 },
+        UpdateRule::rls(0.99),
+    ] {
+        let params = AdapterParams {
+            update: rule,
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        let mut ad = ActionAdapter::new(w, b, params);
+        let fresh = ad.clone();
+        for _ in 0..50 {
+            let t = rand_vec6(&mut rng, 0.005, 0.01);
+            let u = ad.command(&t);
+            ad.observe(&(t * 0.7), &u);
+        }
+        assert_ne!(ad.w(), fresh.w());
+        ad.reset();
+        let bits = |m: &Mat6| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(ad.w()), bits(fresh.w()));
+        assert_eq!(
+            ad.b().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            fresh.b().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(ad, fresh);
+    }
+}
+
+#[test]
+fn non_finite_and_outliers_are_skipped_and_counted() {
+    let params = AdapterParams::default().check().unwrap();
+    let mut ad = ActionAdapter::identity(params);
+    let u = Vec6::repeat(0.01);
+    assert_eq!(
+        ad.observe(&Vec6::repeat(f64::NAN), &u),
+        ObserveOutcome::SkippedNonFinite
+    );
+    assert_eq!(
+        ad.observe(&Vec6::zeros(), &Vec6::repeat(f64::NEG_INFINITY)),
+        ObserveOutcome::SkippedNonFinite
+    );
+    assert_eq!(
+        ad.observe(&Vec6::repeat(1e300), &u),
+        ObserveOutcome::SkippedOutlier
+    );
+    assert_eq!(ad.stats().skipped_non_finite, 2);
+    assert_eq!(ad.stats().skipped_outlier, 1);
+    assert_eq!(ad.w(), &Mat6::identity());
+    // Huge commands with a plausible observation are outliers too.
+    for _ in 0..1000 {
+        ad.observe(&Vec6::repeat(0.3), &Vec6::repeat(1e300));
+    }
+    assert_eq!(ad.stats().skipped_outlier, 1001);
+    // Adversarial but accepted inputs (largest allowed norms, random
+    // signs): W and b stay finite and bounded.
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    for _ in 0..100_000 {
+        let d = rand_vec6(&mut rng, 1.0, 1.0).normalize() * 0.999;
+        let u = rand_vec6(&mut rng, 1.0, 1.0).normalize() * 0.999;
+        ad.observe(&d, &u);
+    }
+    assert!(ad
+        .w()
+        .iter()
+        .chain(ad.b().iter())
+        .all(|v| v.is_finite() && v.abs() < 1e3));
+    // An absurd starting map (e.g. a corrupt calibration) is never
+    // updated into inf/NaN: the update is refused and counted.
+    ad.set_initial(Mat6::identity() * 1e300, Vec6::zeros());
+    assert_eq!(
+        ad.observe(&Vec6::repeat(0.3), &Vec6::repeat(0.01)),
+        ObserveOutcome::RolledBack
+    );
+    assert_eq!(ad.stats().rolled_back, 1);
+    assert!(ad.w().iter().all(|v| v.is_finite()));
+    // Non-finite target: zero command.
+    assert_eq!(ad.command(&Vec6::repeat(f64::NAN)), Vec6::zeros());
+}
+
+/// Found by the `adapter_update` fuzzer: RLS with a tiny (valid)
+/// forgetting factor inflated `P` until one update's gain overflowed `W`
+/// to -inf.
+#[test]
+fn rls_update_that_would_overflow_is_rolled_back() {
+    let params = AdapterParams {
+        update: UpdateRule::Rls {
+            forgetting: 1e-250,
+            initial_covariance: 1.0,
+            max_covariance_trace: 1e300,
+        },
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let mut ad = ActionAdapter::identity(params);
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let mut rolled_back = false;
+    for _ in 0..200 {
+        let d = rand_vec6(&mut rng, 0.3, 0.3);
+        let u = rand_vec6(&mut rng, 0.3, 0.3);
+        rolled_back |= ad.observe(&d, &u) == ObserveOutcome::RolledBack;
+        let all = ad.w().iter().chain(ad.b().iter()).chain(ad.p.iter());
+        assert!(all.copied().all(f64::is_finite), "{}", ad.w());
+    }
+    assert!(
+        rolled_back,
+        "the test no longer reaches an overflowing update"
+    );
+    assert!(ad.stats().rolled_back > 0);
+}
+
+#[test]
+fn diverging_learning_rate_is_refused() {
+    for mu in [0.0, -0.1, 1.0, 5.0, f64::NAN] {
+        let p = AdapterParams {
+            update: UpdateRule::Lms { mu },
+            ..Default::default()
+        };
+        let err = p.check().unwrap_err().to_string();
+        assert!(err.contains("update.mu"), "{err}");
+    }
+    let p = AdapterParams {
+        update: UpdateRule::rls(1.5),
+        ..Default::default()
+    };
+    assert!(p.check().is_err());
+}
+
+#[test]
+fn command_is_clipped_by_limits() {
+    let params = AdapterParams::default().check().unwrap();
+    let mut ad = ActionAdapter::new(Mat6::identity() * 10.0, Vec6::zeros(), params);
+    let u = ad.command(&Vec6::new(0.05, 0.0, 0.0, 0.05, 0.0, 0.0));
+    assert!((u[0] - 0.075).abs() < 1e-15);
+    assert!((u[3] - 0.15).abs() < 1e-15);
+    assert_eq!(ad.stats().clipped, 1);
+    assert!(ad
+        .set_limits(CommandLimits {
+            lin_max: 0.0,
+            ang_max: 1.0
+        })
+        .is_err());
+    ad.set_limits_clamped(CommandLimits {
+        lin_max: 100.0,
+        ang_max: f64::NAN,
+    });
+    assert_eq!(ad.params().limits.lin_max, 10.0);
+    assert_eq!(ad.params().limits.ang_max, 0.15);
+}
+
+#[test]
+fn json_round_trip_and_file() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let (w, b) = known_w_b(&mut rng);
+    let params = AdapterParams {
+        update: UpdateRule::rls(0.98),
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let mut ad = ActionAdapter::new(w, b, params);
+    ad.observe(&Vec6::repeat(0.002), &Vec6::repeat(0.004));
+    let back = ActionAdapter::from_json(&ad.to_json().unwrap()).unwrap();
+    assert_eq!(back, ad);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("adapter.json");
+    ad.save(&path).unwrap();
+    assert_eq!(ActionAdapter::load(&path).unwrap(), ad);
+    // invalid params in JSON are refused
+    let bad = ad.to_json().unwrap().replace("0.98", "1.7");
+    assert!(ActionAdapter::from_json(&bad).is_err());
+    let missing = ActionAdapter::load(&dir.path().join("nope.json")).unwrap_err();
+    assert!(missing.to_string().contains("nope.json"));
+}
+
+#[test]
+fn frozen_keeps_the_other_validated_settings() {
+    let v = AdapterParams {
+        ridge: 1e-6,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let f = v.frozen();
+    assert_eq!(f.get().update, UpdateRule::Frozen);
+    assert_eq!(f.get().ridge, 1e-6);
+    assert_eq!(
+        f,
+        AdapterParams {
+            update: UpdateRule::Frozen,
+            ..*v.get()
+        }
+        .check()
+        .unwrap()
+    );
+}
