@@ -34,7 +34,7 @@ impl Default for ModelConfig {
 }
 
 /// Training settings. Validate with [`TrainConfig::validate`] (the
-/// [`Trainer`] does). Every size has a range: the buffers are sized from
+/// [`Trainer`](super::Trainer) does). Every size has a range: the buffers are sized from
 /// them up front.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

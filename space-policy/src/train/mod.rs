@@ -106,7 +106,7 @@ struct Shard {
     sse: f64,
 }
 
-/// Trains an [`MlpPolicy`] from one or more [`Source`]s (see the module docs).
+/// Trains an [`MlpPolicy`] from one or more [`Source`](crate::Source)s (see the module docs).
 pub struct Trainer {
     config: TrainConfig,
     spec: FeatureSpec,

@@ -74,7 +74,7 @@ const TRAINER_FORMAT: &str = "space-policy-trainer";
 
 impl Trainer {
     /// Write a resumable checkpoint into `dir`: the model files (loadable
-    /// with [`MlpPolicy::load`]) and the trainer state (see [`crate::checkpoint`]).
+    /// with [`MlpPolicy::load`](crate::MlpPolicy::load)) and the trainer state (see [`crate::checkpoint`]).
     pub fn save_checkpoint(&self, dir: impl AsRef<Path>) -> Result<()> {
         let dir = dir.as_ref();
         let model_hash = checkpoint::save_model(dir, &self.policy_meta(), &self.mlp)?;
