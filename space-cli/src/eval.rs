@@ -5,16 +5,16 @@
 use crate::engine::{self, EvalOutcome, EvalSetting, ExecutorKind, Shard, SimPolicy};
 use crate::flags::{self, typed};
 use crate::output::spinner;
-use crate::sim::RobotArgs;
+use crate::sim::{Robot, RobotArgs};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
-use space_core::calib::{CalibParams, CalibPattern};
+use space_core::calib::{CalibParams, CalibPattern, ValidCalibParams};
 use space_core::exec::ExecParams;
 use space_core::range::WORKER_THREADS;
 use space_core::{ActionTarget, Policy, RangeSpec, ValidAdapterParams};
-use space_sim::robots::PlantKind;
+use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::rollout::{mean_tracking_error_mm, median_completion_s, SuccessRate};
 use space_sim::tasks::{TaskConfig, TaskKind, TaskObs};
 use space_sim::FaultPlan;
@@ -365,10 +365,29 @@ pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
         .context("cannot start the worker threads")
 }
 
-/// Run `space eval`.
+/// Run `space eval`: check the flags, load the policy and pick its executor,
+/// build the setting, evaluate and write results.json.
 pub fn run(args: &EvalArgs) -> Result<()> {
-    // Checks that need nothing but the flags come first: a bad flag is
-    // reported before any checkpoint is read.
+    let checked = check_flags(args)?;
+    let shard = checked.shard;
+    let (policy, kind) = load_policy(args)?;
+    let executor = choose_executor(args, &policy)?;
+    let setting = build_setting(args, checked, &policy, kind, executor)?;
+    evaluate_and_write(args, &setting, &policy, shard)
+}
+
+/// What the flags alone give, checked.
+struct CheckedFlags {
+    faults: FaultPlan,
+    shard: Shard,
+    calib: ValidCalibParams,
+    robot: Robot,
+    arm: ArmSpec,
+}
+
+/// Checks that need nothing but the flags come first: a bad flag is
+/// reported before any checkpoint is read.
+fn check_flags(args: &EvalArgs) -> Result<CheckedFlags> {
     let faults = parse_faults(&args.faults)?;
     flags::check("--rollouts", &ROLLOUTS, args.rollouts)?;
     if let Some(n) = args.threads {
@@ -414,6 +433,17 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     if arm.plant != PlantKind::Rapier {
         usage!("--plant nominal has no objects to manipulate: tasks need --plant rapier");
     }
+    Ok(CheckedFlags {
+        faults,
+        shard,
+        calib,
+        robot,
+        arm,
+    })
+}
+
+/// The checkpoint of `--model` and the task to evaluate it on.
+fn load_policy(args: &EvalArgs) -> Result<(SimPolicy, TaskKind)> {
     if !args.model.join("model.json").exists() {
         usage!(
             "no checkpoint at {} (train one with `space train`, or pass --model DIR)",
@@ -431,7 +461,13 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             usage!("the policy was trained on several tasks (or none is recorded): pass --task")
         }
     };
-    let target = Policy::<TaskObs>::target(&policy);
+    Ok((policy, kind))
+}
+
+/// The executor (`--executor` or the policy's default), checked against the
+/// policy and the flags that need a particular one.
+fn choose_executor(args: &EvalArgs, policy: &SimPolicy) -> Result<ExecutorKind> {
+    let target = Policy::<TaskObs>::target(policy);
     let executor = match args.executor {
         Some(k) => k,
         None => match target {
@@ -476,7 +512,19 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             );
         }
     }
-    let horizon = Policy::<TaskObs>::horizon(&policy);
+    Ok(executor)
+}
+
+/// The evaluation setting, with `--execute` checked against the policy's
+/// chunk length.
+fn build_setting(
+    args: &EvalArgs,
+    checked: CheckedFlags,
+    policy: &SimPolicy,
+    kind: TaskKind,
+    executor: ExecutorKind,
+) -> Result<EvalSetting> {
+    let horizon = Policy::<TaskObs>::horizon(policy);
     let exec = ExecParams {
         execute: args.execute,
         ..Default::default()
@@ -484,16 +532,16 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     if let Err(e) = exec.check(horizon, executor.mode()) {
         usage!("--execute: {e}");
     }
-    let setting = EvalSetting {
-        robot,
-        arm,
+    Ok(EvalSetting {
+        robot: checked.robot,
+        arm: checked.arm,
         task: TaskConfig {
             object_mass: args.object_mass_kg,
             ..TaskConfig::new(kind)
         },
         executor,
         exec,
-        calib,
+        calib: checked.calib,
         calib_seed: args.calib_seed,
         adapter: ValidAdapterParams::default(),
         rollouts: args.rollouts,
@@ -501,14 +549,23 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         continuous: args.continuous,
         trace: args.trace,
         adapter_file: args.adapter.clone(),
-        faults,
-    };
+        faults: checked.faults,
+    })
+}
+
+/// Evaluate this shard's rollouts behind a progress bar and write the results.
+fn evaluate_and_write(
+    args: &EvalArgs,
+    setting: &EvalSetting,
+    policy: &SimPolicy,
+    shard: Shard,
+) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let pool = thread_pool(args.threads)?;
     let n = shard.indices(args.rollouts).len() as u64;
     let pb = spinner(n, "evaluating");
-    let outcome = pool.install(|| engine::evaluate(&setting, &policy, shard, &|| pb.inc(1)))?;
+    let outcome = pool.install(|| engine::evaluate(setting, policy, shard, &|| pb.inc(1)))?;
     pb.finish_and_clear();
     let results = EvalResults {
         args: serde_json::to_value(args)?,

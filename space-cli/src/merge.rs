@@ -72,99 +72,105 @@ pub fn run(args: &MergeArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     match kinds[0] {
-        Kind::Record => {
-            if !kinds.iter().all(|k| matches!(k, Kind::Record)) {
-                usage!("merge shards of one kind: these folders mix record output with others");
-            }
-            let mut all = Vec::new();
-            for d in &args.inputs {
-                all.extend(space_core::dataset::read_episodes(d.join("episodes.mcap"))?);
-            }
-            all.sort_by_key(|e| e.meta.episode_id);
-            if let Some(w) = all
-                .windows(2)
-                .find(|w| w[0].meta.episode_id == w[1].meta.episode_id)
-            {
-                anyhow::bail!(
-                    "episode id {} appears twice: a shard was given twice, or the shards come from different runs",
-                    w[0].meta.episode_id
-                );
-            }
-            let file = args.out.join("episodes.mcap");
-            space_core::dataset::write_episodes(&file, &all)?;
-            let summary = serde_json::json!({
-                "merged_from": args.inputs,
-                "episodes": all.len(),
-                "steps": all.iter().map(|e| e.len()).sum::<usize>(),
-            });
-            let text = serde_json::to_string_pretty(&summary)?;
-            space_core::util::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
-            if args.json {
-                println!("{text}");
-            } else {
-                println!("Merged {} episodes into {}", all.len(), file.display());
-            }
-        }
-        Kind::Eval => {
-            if !kinds.iter().all(|k| matches!(k, Kind::Eval)) {
-                usage!("merge shards of one kind: these folders mix eval output with others");
-            }
-            let parts: Vec<EvalResults> =
-                args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
-            let args_json = parts[0].args.clone();
-            let merged = merge_outcomes(parts.into_iter().map(|p| p.eval).collect())?;
-            let results = EvalResults {
-                args: args_json,
-                shard: Shard::default(),
-                summary: EvalSummary::of(&merged),
-                eval: merged,
-            };
-            crate::eval::write_results(&args.out, &results, args.json)?;
-        }
-        Kind::Reproduce => {
-            if !kinds.iter().all(|k| matches!(k, Kind::Reproduce)) {
-                usage!("merge shards of one kind: these folders mix reproduce output with others");
-            }
-            let parts: Vec<ReproduceResults> =
-                args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
-            let preset = serde_json::to_string(&parts[0].preset)?;
-            let mut experiments = Vec::new();
-            let mut wall = 0.0f64;
-            for (p, dir) in parts.iter().zip(&args.inputs) {
-                if serde_json::to_string(&p.preset)? != preset || p.seed != parts[0].seed {
-                    anyhow::bail!(
-                        "the shards ran different presets or seeds; merge shards of one run"
-                    );
-                }
-                wall = wall.max(p.wall_s);
-                for e in &p.experiments {
-                    if experiments.iter().any(|x: &Experiment| x.id == e.id) {
-                        anyhow::bail!("experiment {} appears in two shards", e.id);
-                    }
-                    for plot in &e.plots {
-                        let to = args.out.join(plot);
-                        if let Some(parent) = to.parent() {
-                            std::fs::create_dir_all(parent)?;
-                        }
-                        std::fs::copy(dir.join(plot), &to)
-                            .with_context(|| format!("cannot copy {}", dir.join(plot).display()))?;
-                    }
-                    experiments.push(e.clone());
-                }
-            }
-            experiments.sort_by_key(|e| crate::experiments::ids().position(|x| x == e.id));
-            let first = &parts[0];
-            let results = ReproduceResults {
-                preset: first.preset.clone(),
-                seed: first.seed,
-                shard: Shard::default(),
-                machine: first.machine.clone(),
-                date: first.date.clone(),
-                wall_s: wall,
-                experiments,
-            };
-            crate::reproduce::finish(&args.out, &results, args.json)?;
-        }
+        Kind::Record => merge_record(args, &kinds),
+        Kind::Eval => merge_eval(args, &kinds),
+        Kind::Reproduce => merge_reproduce(args, &kinds),
+    }
+}
+
+/// Merge `space record` shards: their episodes, in episode-id order.
+fn merge_record(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
+    if !kinds.iter().all(|k| matches!(k, Kind::Record)) {
+        usage!("merge shards of one kind: these folders mix record output with others");
+    }
+    let mut all = Vec::new();
+    for d in &args.inputs {
+        all.extend(space_core::dataset::read_episodes(d.join("episodes.mcap"))?);
+    }
+    all.sort_by_key(|e| e.meta.episode_id);
+    if let Some(w) = all
+        .windows(2)
+        .find(|w| w[0].meta.episode_id == w[1].meta.episode_id)
+    {
+        anyhow::bail!(
+            "episode id {} appears twice: a shard was given twice, or the shards come from different runs",
+            w[0].meta.episode_id
+        );
+    }
+    let file = args.out.join("episodes.mcap");
+    space_core::dataset::write_episodes(&file, &all)?;
+    let summary = serde_json::json!({
+        "merged_from": args.inputs,
+        "episodes": all.len(),
+        "steps": all.iter().map(|e| e.len()).sum::<usize>(),
+    });
+    let text = serde_json::to_string_pretty(&summary)?;
+    space_core::util::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
+    if args.json {
+        println!("{text}");
+    } else {
+        println!("Merged {} episodes into {}", all.len(), file.display());
     }
     Ok(())
+}
+
+/// Merge `space eval` shards: their rollouts into one evaluation.
+fn merge_eval(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
+    if !kinds.iter().all(|k| matches!(k, Kind::Eval)) {
+        usage!("merge shards of one kind: these folders mix eval output with others");
+    }
+    let parts: Vec<EvalResults> = args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
+    let args_json = parts[0].args.clone();
+    let merged = merge_outcomes(parts.into_iter().map(|p| p.eval).collect())?;
+    let results = EvalResults {
+        args: args_json,
+        shard: Shard::default(),
+        summary: EvalSummary::of(&merged),
+        eval: merged,
+    };
+    crate::eval::write_results(&args.out, &results, args.json)
+}
+
+/// Merge `space reproduce` shards: their experiments and plots.
+fn merge_reproduce(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
+    if !kinds.iter().all(|k| matches!(k, Kind::Reproduce)) {
+        usage!("merge shards of one kind: these folders mix reproduce output with others");
+    }
+    let parts: Vec<ReproduceResults> =
+        args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
+    let preset = serde_json::to_string(&parts[0].preset)?;
+    let mut experiments = Vec::new();
+    let mut wall = 0.0f64;
+    for (p, dir) in parts.iter().zip(&args.inputs) {
+        if serde_json::to_string(&p.preset)? != preset || p.seed != parts[0].seed {
+            anyhow::bail!("the shards ran different presets or seeds; merge shards of one run");
+        }
+        wall = wall.max(p.wall_s);
+        for e in &p.experiments {
+            if experiments.iter().any(|x: &Experiment| x.id == e.id) {
+                anyhow::bail!("experiment {} appears in two shards", e.id);
+            }
+            for plot in &e.plots {
+                let to = args.out.join(plot);
+                if let Some(parent) = to.parent() {
+                    std::fs::create_dir_all(parent)?;
+                }
+                std::fs::copy(dir.join(plot), &to)
+                    .with_context(|| format!("cannot copy {}", dir.join(plot).display()))?;
+            }
+            experiments.push(e.clone());
+        }
+    }
+    experiments.sort_by_key(|e| crate::experiments::ids().position(|x| x == e.id));
+    let first = &parts[0];
+    let results = ReproduceResults {
+        preset: first.preset.clone(),
+        seed: first.seed,
+        shard: Shard::default(),
+        machine: first.machine.clone(),
+        date: first.date.clone(),
+        wall_s: wall,
+        experiments,
+    };
+    crate::reproduce::finish(&args.out, &results, args.json)
 }

@@ -10,9 +10,9 @@ use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
-use space_core::dataset::{ChunkCompression, DatasetWriter, WriterOptions};
+use space_core::dataset::{ChunkCompression, DatasetWriter, Episode, WriterOptions};
 use space_core::range::WORKER_THREADS;
-use space_sim::robots::PlantKind;
+use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{record, Fleet, LayoutMode, RecordConfig, RecordStats, Source};
 use space_sim::tasks::{TaskConfig, TaskKind};
 use std::path::{Path, PathBuf};
@@ -89,9 +89,18 @@ pub(crate) fn dataset_path(p: &Path) -> PathBuf {
     }
 }
 
-/// Run `space record`.
+/// Run `space record`: validate the flags into a configuration, record with
+/// a progress spinner, write the episodes and results.json.
 pub fn run(args: &RecordArgs) -> Result<()> {
-    let kind = args.task;
+    let (source, arm) = recording_robot(args)?;
+    let (config, shard) = record_config(args, source, arm)?;
+    let (episodes, stats) = record_with_progress(args, &config)?;
+    write_outputs(args, &config, shard, &episodes, &stats)
+}
+
+/// The recording source and arm from the robot flags (`--robot hand` takes
+/// none of the unit, controller, gains, payload or fleet flags).
+fn recording_robot(args: &RecordArgs) -> Result<(Source, ArmSpec)> {
     let hand = args.robot.robot == RobotFlag::Hand;
     let mut robot_args = args.robot.clone();
     if hand {
@@ -120,6 +129,11 @@ pub fn run(args: &RecordArgs) -> Result<()> {
             Robot::Ur5 => Source::Ur5,
         }
     };
+    Ok((source, arm))
+}
+
+/// The checked configuration of this shard's part of the recording.
+fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(RecordConfig, Shard)> {
     // The spread is checked with or without --fleet.
     let fleet = Fleet {
         units: args.fleet.unwrap_or(Fleet::default().units),
@@ -153,7 +167,7 @@ pub fn run(args: &RecordArgs) -> Result<()> {
     let mut config = RecordConfig {
         task: TaskConfig {
             object_mass: args.object_mass_kg,
-            ..TaskConfig::new(kind)
+            ..TaskConfig::new(args.task)
         },
         source,
         arm,
@@ -186,21 +200,30 @@ pub fn run(args: &RecordArgs) -> Result<()> {
         .seed
         .wrapping_add((shard.index as u64).wrapping_mul(span));
     config.first_episode_id = start as u64;
+    Ok((config, shard))
+}
+
+/// Create the output folder and record behind a spinner; an error when the
+/// expert kept fewer episodes than asked for.
+fn record_with_progress(
+    args: &RecordArgs,
+    config: &RecordConfig,
+) -> Result<(Vec<Episode>, RecordStats)> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let pb = indicatif::ProgressBar::new_spinner();
     pb.set_message(format!(
         "recording {} {} episodes of {}",
-        end - start,
-        if hand {
+        config.episodes,
+        if args.robot.robot == RobotFlag::Hand {
             "hand-held".to_string()
         } else {
             args.robot.robot.to_string()
         },
-        kind
+        args.task
     ));
     pb.enable_steady_tick(Duration::from_millis(200));
-    let (episodes, stats) = record(&config)?;
+    let (episodes, stats) = record(config)?;
     pb.finish_and_clear();
     if episodes.len() < config.episodes {
         anyhow::bail!(
@@ -212,6 +235,18 @@ pub fn run(args: &RecordArgs) -> Result<()> {
             config.episodes
         );
     }
+    Ok((episodes, stats))
+}
+
+/// Write episodes.mcap and results.json, and print the summary.
+fn write_outputs(
+    args: &RecordArgs,
+    config: &RecordConfig,
+    shard: Shard,
+    episodes: &[Episode],
+    stats: &RecordStats,
+) -> Result<()> {
+    let kind = args.task;
     let dataset = args.out.join("episodes.mcap");
     let mut writer = DatasetWriter::create_with(
         &dataset,
@@ -219,16 +254,16 @@ pub fn run(args: &RecordArgs) -> Result<()> {
             compression: args.compression,
         },
     )?;
-    for e in &episodes {
+    for e in episodes {
         writer.write_episode(e)?;
     }
     writer.finish()?;
     let results = RecordResults {
         args,
-        config: &config,
+        config,
         shard,
         dataset: dataset.clone(),
-        stats: &stats,
+        stats,
         success_rate: stats.success_rate(),
         median_completion_s: stats.median_completion_s(),
     };
