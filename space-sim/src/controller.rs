@@ -62,14 +62,20 @@ pub trait Controller<const N: usize> {
     fn info(&self) -> ControllerInfo;
 }
 
+/// Valid gain scales (Kp or Kd multipliers, dimensionless): (0, 20]. The
+/// one definition: [`ArmSpec::GAIN_SCALE`](crate::robots::ArmSpec::GAIN_SCALE)
+/// is this range.
+pub const GAIN_SCALE: space_core::RangeSpec<f64> =
+    space_core::RangeSpec::new(0.0, 20.0).open_below();
+
 fn check_scale(scale: f64) -> Result<()> {
-    if scale.is_finite() && scale > 0.0 && scale <= 20.0 {
+    if GAIN_SCALE.contains(scale) {
         Ok(())
     } else {
         Err(Error::InvalidParameter {
             name: "kp_scale",
             value: scale.to_string(),
-            reason: "must be in (0, 20]".into(),
+            reason: format!("must be in {GAIN_SCALE}"),
         })
     }
 }

@@ -258,7 +258,7 @@ impl Default for ArmSpec {
 
 impl ArmSpec {
     /// Valid gain scales (`kp_scale`, `kd_scale`).
-    pub const GAIN_SCALE: RangeSpec<f64> = RangeSpec::new(0.0, 20.0).open_below();
+    pub const GAIN_SCALE: RangeSpec<f64> = crate::controller::GAIN_SCALE;
     /// Valid payload masses, kg.
     pub const PAYLOAD_KG: RangeSpec<f64> = RangeSpec::new(0.0, 5.0).unit("kg");
 
