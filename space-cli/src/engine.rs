@@ -146,7 +146,7 @@ impl Policy<TaskObs> for SimPolicy {
     }
 }
 
-/// How a policy's actions become commands (SPEC §4 rows and baselines).
+/// How a policy's actions become commands (docs/experiments.md rows and baselines).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ExecutorKind {

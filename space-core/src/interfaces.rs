@@ -32,7 +32,7 @@ pub enum ActionTarget {
 }
 
 /// Per-tick command limits: the linear and angular parts of a Cartesian delta
-/// command are each clipped by norm (SPEC §3, DROID's values by default).
+/// command are each clipped by norm (docs/controllers.md, DROID's values by default).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct CommandLimits {
@@ -159,8 +159,9 @@ pub struct ArmTick {
 
 /// A robot arm commanded by Cartesian delta commands at the policy rate.
 ///
-/// Contract (SPEC §3 and §5): at each tick the controller's target becomes
-/// `measured TCP pose ⊕ command` (the pose measured at that tick), the arm
+/// Contract (docs/controllers.md and docs/conventions.md): at each tick the
+/// controller's target becomes `measured TCP pose ⊕ command` (the pose
+/// measured at that tick), the arm
 /// clips the command by [`Arm::limits`] and reports the command it executed,
 /// and the low-level controller tracks the target until the next tick. All
 /// poses and commands are at the TCP, in the base frame.

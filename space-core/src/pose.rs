@@ -1,6 +1,6 @@
 //! Poses, Cartesian state deltas and rotation conventions.
 //!
-//! SPEC §2: the Cartesian state delta between two poses of the same frame is
+//! docs/method.md: the Cartesian state delta between two poses of the same frame is
 //! `Δp = p_{t+1} ⊖ p_t` with the linear part `x_{t+1} − x_t` and the rotation
 //! `ΔR = R_{t+1} R_tᵀ`, both expressed in the base frame, so that
 //! `p_t ⊕ Δp = p_{t+1}` exactly.
@@ -65,7 +65,7 @@ impl Pose {
             && self.rotation.coords.iter().all(|v| v.is_finite())
     }
 
-    /// The Cartesian state delta `next ⊖ self` (SPEC §2): linear part
+    /// The Cartesian state delta `next ⊖ self` (docs/method.md): linear part
     /// `next.position − self.position` and rotation `R_next R_selfᵀ`, both in
     /// the base frame.
     ///

@@ -2,8 +2,8 @@
 //!
 //! A stream of `n` TCP poses `p_0 … p_{n−1}` (a robot with or without
 //! recorded commands, a hand-held gripper, kinesthetic teaching) gives `n − 1`
-//! per-step deltas `Δp_t = p_{t+1} ⊖ p_t` (SPEC §2, §5). For training, the
-//! action at step `t` is `Δp_t` with the gripper target of step `t`; the last
+//! per-step deltas `Δp_t = p_{t+1} ⊖ p_t` (docs/method.md, docs/conventions.md).
+//! For training, the action at step `t` is `Δp_t` with the gripper target of step `t`; the last
 //! step has no successor and is padded with a zero-motion action, gripper
 //! held, and masked.
 //!

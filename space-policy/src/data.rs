@@ -36,7 +36,7 @@ pub struct Source {
     /// commands on every step but the last.
     pub target: ActionTarget,
     /// Zero the absolute TCP pose features ([`PROPRIO_RANGE`]) of this
-    /// source's samples after normalisation (SPEC §5). Default false.
+    /// source's samples after normalisation (docs/conventions.md). Default false.
     pub proprio_mask: bool,
     /// Relative share of each batch (co-training). Weights are normalised
     /// over the sources; equal weights (the default, 1.0) give the paper's

@@ -10,7 +10,7 @@
 //! | 10 … | `task/<name>` | the step's `task_obs`, in the order of [`FeatureSpec::task_obs_names`] (SI units; object and goal poses relative to the TCP and to the base, as the recorder writes them) |
 //!
 //! Indices 0 … 8 ([`PROPRIO_RANGE`]) are the *absolute proprioception*: the
-//! features that "proprio masking" zeroes (SPEC §5). The gripper width and the
+//! features that "proprio masking" zeroes (docs/conventions.md). The gripper width and the
 //! task observations are never masked, so a masked policy still sees where
 //! objects are relative to its hand.
 //!

@@ -1,5 +1,5 @@
 //! The scripted experts' success rates and completion times per task and
-//! source (SPEC §5: ≥ 95 % on the recording robot; time limits ≈ 1.5 × the
+//! source (docs/conventions.md: ≥ 95 % on the recording robot; time limits ≈ 1.5 × the
 //! FR3 median).
 //!
 //! `cargo run --release -p space-sim --example task_success -- [N] [sources] [tasks] [eval]`

@@ -44,7 +44,7 @@ pub const FR3_HOME: [f64; 7] = [
 ];
 
 /// The UR5's home pose (rad): elbow up, tool pointing down, the shoulder
-/// turned so the tool is in front of the base (+x) as on the FR3 (SPEC §5:
+/// turned so the tool is in front of the base (+x) as on the FR3 (docs/conventions.md:
 /// base axes aligned to the scene on both arms).
 pub const UR5_HOME: [f64; 6] = [
     std::f64::consts::PI,

@@ -1,4 +1,4 @@
-//! Torque-level controllers that track a Cartesian TCP target (SPEC §3).
+//! Torque-level controllers that track a Cartesian TCP target (docs/controllers.md).
 //!
 //! A [`Controller`] gets a new TCP target pose once per policy tick
 //! ([`Controller::set_target`]) and returns joint torques once per physics

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::robots::RobotKind;
 use crate::{Error, Result};
 
-/// One hardware unit of an arm model (SPEC §1: wear, friction, cable
+/// One hardware unit of an arm model (docs/method.md: wear, friction, cable
 /// tension, calibration). Per-joint vectors have one entry per arm joint;
 /// per-body vectors one entry per moving arm body (body `i + 1` is moved by
 /// joint `i`).
@@ -30,7 +30,7 @@ pub struct HardwareUnit {
     /// as published). Default 1.
     pub mass_scale: Vec<f64>,
     /// Standard deviation of the TCP position reading noise, m. Default 5e-5
-    /// (SPEC §5: at most 0.1 mm).
+    /// (docs/conventions.md: at most 0.1 mm).
     pub sensor_noise_pos: f64,
     /// Standard deviation of the TCP orientation reading noise, rad.
     /// Default 1e-4.

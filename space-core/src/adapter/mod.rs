@@ -12,7 +12,7 @@
 //! - [`ActionAdapter::reset`] restores `W0, b0` bit for bit.
 //!
 //! Every vector is `[lin xyz (m); rotvec xyz (rad)]` in the robot's base
-//! frame, SI units with no normalisation (SPEC §5). The gripper channel never
+//! frame, SI units with no normalisation (docs/conventions.md). The gripper channel never
 //! passes through `W`. `command` and `observe` do not allocate.
 
 use crate::interfaces::CommandLimits;

@@ -139,7 +139,7 @@ pub struct EpisodeMeta {
 }
 
 /// One control tick: the state sampled just before the command was issued
-/// (SPEC §5), and the command executed.
+/// (docs/conventions.md), and the command executed.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Step {
     /// Time the pose was sampled, ns (the recording's clock).

@@ -73,7 +73,7 @@ pub struct TrainConfig {
     /// failed every rollout; with 0.05 it succeeded in 14 of 20 (50 demos,
     /// 200 epochs, FR3 unit 1). Must be finite and > 0.
     pub obs_std_floor: f64,
-    /// Floor of the action std (SPEC §5: well below the smallest real
+    /// Floor of the action std (docs/conventions.md: well below the smallest real
     /// delta spread). Default 1e-5, range [`TrainConfig::ACTION_STD_FLOOR`]
     /// = (0, 1e-4].
     pub action_std_floor: f64,

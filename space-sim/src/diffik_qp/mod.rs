@@ -1,5 +1,5 @@
 //! Differential inverse kinematics as a small box-constrained QP (the UR5 controller's
-//! 125 Hz layer, SPEC §3).
+//! 125 Hz layer, docs/controllers.md).
 //!
 //! Each controller tick of length `dt` (default 0.008 s, the CB3's 125 Hz) solves
 //!

@@ -36,7 +36,7 @@ pub type Ur5Nominal = NominalModel<6>;
 /// Whether the nominal model carries the gripper's mass.
 ///
 /// A controller's nominal model includes the gripper but never a payload
-/// (SPEC §3), so a payload shows up as sag.
+/// (docs/controllers.md), so a payload shows up as sag.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum GripperInertia {
     /// The links below the flange (hand, fingers at their reference

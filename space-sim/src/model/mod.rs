@@ -13,7 +13,7 @@
 //!   are folded into it; [`LinkInfo::offset`] places them.
 //! * **Flange and TCP.** Two named links on the chain, after the last arm
 //!   joint: the tool flange and the tool centre point (between the
-//!   fingertips, SPEC §5).
+//!   fingertips, docs/conventions.md).
 //! * **Gripper.** Moving joints that branch off the chain (the fingers) are
 //!   kept in [`RobotModel::gripper_joints`], not in the arm chain. Links below
 //!   the flange are marked [`LinkInfo::gripper`].

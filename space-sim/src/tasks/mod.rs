@@ -2,7 +2,7 @@
 //! predicates, task observations, an [`Arm`](space_core::Arm)-like task
 //! environment, scripted experts and demonstration recording.
 //!
-//! The six tasks stand in for the paper's real-robot tasks (SPEC §4, §6):
+//! The six tasks stand in for the paper's real-robot tasks (docs/experiments.md):
 //!
 //! | task | what | paper analogue | time limit |
 //! |---|---|---|---|

@@ -6,7 +6,7 @@ use space_core::Pose;
 use super::TaskKind;
 use crate::{Error, Result};
 
-/// What a state-based policy observes at a tick (SPEC §5).
+/// What a state-based policy observes at a tick (docs/conventions.md).
 ///
 /// The flat layout ([`TaskObs::NAMES`], [`TaskObs::DIM`] = 52 entries) is
 /// stable; datasets record it as `task_obs` with `task_obs_names`:
