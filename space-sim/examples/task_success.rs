@@ -1,6 +1,6 @@
 //! The scripted experts' success rates and completion times per task and
-//! source (docs/conventions.md: ≥ 95 % on the recording robot; time limits ≈ 1.5 × the
-//! FR3 median).
+//! source: the scripted experts are held to ≥ 95 % on the recording robot, and the time
+//! limits are ≈ 1.5 × the FR3 median (docs/conventions.md, "Time limits and success").
 //!
 //! `cargo run --release -p space-sim --example task_success -- [N] [sources] [tasks] [eval]`
 //! with `sources` a comma list of `fr3`, `ur5`, `hand`, `fr3-530g`, `fr3-fleet`

@@ -157,7 +157,7 @@ impl TrainConfig {
                 "action_std_floor",
                 self.action_std_floor,
                 format!(
-                    "must be in {}: well below the smallest real delta spread (SPEC §5)",
+                    "must be in {}: well below the smallest real delta spread (docs/conventions.md)",
                     Self::ACTION_STD_FLOOR
                 ),
             ));
