@@ -261,10 +261,10 @@ impl Embodiment for AnyArm {
         }
     }
 
-    fn reset_episode(&mut self, seed: u64) -> Result<()> {
+    fn reset_episode(&mut self, seed: u64, start: &Pose) -> Result<()> {
         match self {
-            Self::Fr3(a) => a.reset_episode(seed),
-            Self::Ur5(a) => a.reset_episode(seed),
+            Self::Fr3(a) => a.reset_episode(seed, start),
+            Self::Ur5(a) => a.reset_episode(seed, start),
         }
     }
 

@@ -44,15 +44,16 @@ pub const FR3_HOME: [f64; 7] = [
 ];
 
 /// The UR5's home pose (rad): elbow up, tool pointing down, the shoulder
-/// turned so the tool is in front of the base (+x) as on the FR3 (docs/conventions.md:
-/// base axes aligned to the scene on both arms).
+/// turned so the tool is in front of the base (+x) as on the FR3, and the
+/// wrist turned so the TCP frame is the FR3's (x forward, fingers closing
+/// along the base's y; docs/conventions.md).
 pub const UR5_HOME: [f64; 6] = [
     std::f64::consts::PI,
     -std::f64::consts::FRAC_PI_2,
     std::f64::consts::FRAC_PI_2,
     -std::f64::consts::FRAC_PI_2,
     -std::f64::consts::FRAC_PI_2,
-    0.0,
+    -std::f64::consts::FRAC_PI_2,
 ];
 
 /// Settings of the command interface. Validate with [`SimArmConfig::check`]
@@ -243,6 +244,39 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         self.grasp_since = None;
         self.slipped = false;
         Ok(())
+    }
+
+    /// The joint configuration whose nominal TCP pose is `tcp_to_base`
+    /// (base frame), reached from the home configuration by damped
+    /// least-squares inverse kinematics of the nominal model within the
+    /// joint limits: the end of the joint-space move a robot makes to an
+    /// episode's start pose. Errors when the pose is out of reach (a
+    /// residual above 0.1 mm / 1 mrad).
+    pub fn joints_for(&self, tcp_to_base: &Pose) -> Result<SVector<f64, N>> {
+        let q = crate::controller::dls_ik(&self.model, &self.home, tcp_to_base, 300, 1e-3);
+        let reached = self.model.tcp_pose(&q);
+        let dp = (reached.position - tcp_to_base.position).norm();
+        let dr = reached.rotation.angle_to(&tcp_to_base.rotation);
+        if !(dp <= 1e-4 && dr <= 1e-3) {
+            return Err(Error::InvalidParameter {
+                name: "start pose",
+                value: format!("{:?}", tcp_to_base.position),
+                reason: format!(
+                    "out of the {}'s reach from its home pose (residual {:.1} mm, {:.1} mrad)",
+                    self.model.name(),
+                    dp * 1e3,
+                    dr * 1e3
+                ),
+            });
+        }
+        Ok(q)
+    }
+
+    /// Back to rest with the TCP at `tcp_to_base` (base frame): the joint
+    /// configuration [`SimArm::joints_for`] gives, then [`SimArm::reset`].
+    pub fn reset_to(&mut self, tcp_to_base: &Pose) -> Result<()> {
+        let q = self.joints_for(tcp_to_base)?;
+        self.reset(&q)
     }
 
     /// Re-seed the sensor noise (a new rollout seed) and the fault draws.

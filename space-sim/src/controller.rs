@@ -132,7 +132,7 @@ fn pose_error(target: &Pose, current: &Pose) -> Vec6 {
 /// Differential IK by damped least squares: joint positions whose TCP
 /// reaches `target`, starting from `q0` (a few Newton steps, joint limits
 /// clamped).
-fn dls_ik<const N: usize>(
+pub(crate) fn dls_ik<const N: usize>(
     model: &NominalModel<N>,
     q0: &SVector<f64, N>,
     target: &Pose,

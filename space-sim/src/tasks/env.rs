@@ -100,9 +100,11 @@ pub trait Embodiment: Arm {
     fn scene(&self) -> &dyn Scene;
     /// Object start poses and fixture poses for the next reset (base frame).
     fn set_layout(&mut self, objects: &[Pose], fixtures: &[Pose]) -> Result<()>;
-    /// Back to the home pose at rest, gripper open, objects at their start
-    /// poses, sensor noise re-seeded with `seed`.
-    fn reset_episode(&mut self, seed: u64) -> Result<()>;
+    /// Back to rest with the TCP at `start` (base frame; a robot reaches it
+    /// by a joint-space move from its home configuration), gripper open,
+    /// objects at their start poses, sensor noise and run-to-run variation
+    /// re-seeded with `seed`.
+    fn reset_episode(&mut self, seed: u64, start: &Pose) -> Result<()>;
     /// Measured joint positions, rad (empty without joints).
     fn joint_positions(&self, out: &mut Vec<f64>);
     /// The finger opening now, m.
@@ -163,10 +165,9 @@ impl<const N: usize> Embodiment for SimArm<N, AnyPlant<N>, AnyController<N>> {
         Ok(())
     }
 
-    fn reset_episode(&mut self, seed: u64) -> Result<()> {
+    fn reset_episode(&mut self, seed: u64, start: &Pose) -> Result<()> {
         self.reseed(seed);
-        let home = self.home();
-        self.reset(&home)
+        self.reset_to(start)
     }
 
     fn joint_positions(&self, out: &mut Vec<f64>) {
@@ -259,7 +260,7 @@ impl<E: Embodiment> TaskEnv<E> {
     /// A new rollout at `layout` (its seed re-seeds the sensor noise).
     pub fn reset(&mut self, layout: Layout) -> Result<()> {
         self.emb.set_layout(&layout.objects, &layout.fixtures)?;
-        self.emb.reset_episode(layout.seed)?;
+        self.emb.reset_episode(layout.seed, &layout.start)?;
         self.layout = layout;
         self.ticks = 0;
         self.success_tick = None;

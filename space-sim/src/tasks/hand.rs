@@ -24,7 +24,7 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{Isometry3, SVector, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -36,8 +36,7 @@ use space_core::dataset::{ControllerInfo, SourceKind};
 use space_core::{Arm, ArmTick, CartesianDelta, CommandLimits, Pose, Vec6};
 
 use super::env::{Embodiment, EmbodimentInfo, Scene};
-use crate::arm::FR3_HOME;
-use crate::model::{GripperInertia, RobotModel};
+use crate::model::RobotModel;
 use crate::rapier::config::RapierPlantConfig;
 use crate::rapier::convert::{body_shapes, rpose, rvec};
 use crate::rapier::gripper::{
@@ -70,7 +69,9 @@ pub struct HandParams {
     pub tracking_rot: f64,
     /// Noise on the measured finger opening, m. Default 0.0005.
     pub width_noise: f64,
-    /// Start pose jitter (each position axis, uniform ±), m. Default 0.02.
+    /// How far from the episode's start pose ([`Layout::start`](super::Layout::start))
+    /// the person puts the gripper (each position axis, uniform ±), m.
+    /// Default 0.005.
     pub start_jitter: f64,
 }
 
@@ -85,7 +86,7 @@ impl Default for HandParams {
             tracking_pos: 0.001,
             tracking_rot: 0.005,
             width_noise: 0.0005,
-            start_jitter: 0.02,
+            start_jitter: 0.005,
         }
     }
 }
@@ -198,7 +199,7 @@ fn attach_hand_shapes(
 impl HandHeld {
     /// A hand-held gripper (the FR3 hand's geometry) in `scene` (table,
     /// fixtures, objects, gripper settings, physics step), starting at the
-    /// FR3's home TCP pose.
+    /// shared nominal start pose ([`super::start::nominal_start`]).
     pub fn new(scene: RapierPlantConfig, params: HandParams) -> Result<Self> {
         params.check()?;
         let probe_rate = 0.5 / scene.dt;
@@ -211,8 +212,7 @@ impl HandHeld {
         }
         scene.check(7)?;
         let model = RobotModel::fr3()?;
-        let nominal = model.nominal::<7>(GripperInertia::Included)?;
-        let home = nominal.tcp_pose(&SVector::from(FR3_HOME));
+        let home = super::start::nominal_start();
         let mut world = World::new();
         if let Some(t) = &scene.table {
             add_table(&mut world, t);
@@ -260,7 +260,7 @@ impl HandHeld {
             steps: 0,
             ticks: 0,
         };
-        h.reset_episode(0)?;
+        h.reset_episode(0, &home)?;
         Ok(h)
     }
 
@@ -452,7 +452,7 @@ impl Embodiment for HandHeld {
         Ok(())
     }
 
-    fn reset_episode(&mut self, seed: u64) -> Result<()> {
+    fn reset_episode(&mut self, seed: u64, start: &Pose) -> Result<()> {
         self.world = self.pristine.clone();
         self.pipeline = PhysicsPipeline::new();
         self.gripper.reset_open();
@@ -469,7 +469,8 @@ impl Embodiment for HandHeld {
         } else {
             Vector3::zeros()
         };
-        self.ideal = Pose::new(self.home.position + jitter, self.home.rotation);
+        self.home = *start;
+        self.ideal = Pose::new(start.position + jitter, start.rotation);
         self.tremor = Vec6::zeros();
         let iso = rpose(&self.ideal.to_isometry());
         if let Some(rb) = self.world.bodies.get_mut(self.hand) {

@@ -37,6 +37,12 @@
 //! rollout's seed (±5 mm, ±0.05 rad, uniform) as the paper fixes object
 //! locations.
 //!
+//! # Start
+//!
+//! Every embodiment starts an episode with its TCP at [`Layout::start`]:
+//! one shared box of start poses and one TCP-frame convention for the FR3,
+//! the UR5 and the hand-held gripper (module [`start`]).
+//!
 //! # Success
 //!
 //! Judged from the physics state after every tick by [`TaskEnv`], never from
@@ -62,6 +68,7 @@ pub mod record;
 pub mod rollout;
 mod scene;
 mod stack;
+pub mod start;
 mod sweep;
 
 pub use env::{Embodiment, EmbodimentInfo, Fr3TaskEnv, Scene, TaskEnv, Ur5TaskEnv};
@@ -253,6 +260,11 @@ pub struct Layout {
     /// (for `stack` the top of the second cube at the start; the live goal is
     /// [`Task::goal`]).
     pub goal: Pose,
+    /// Where the TCP starts, base frame: drawn from the shared start box
+    /// by the seed for a training layout, fixed per evaluation layout
+    /// ([`start`]).
+    #[serde(default = "start::nominal_start")]
+    pub start: Pose,
 }
 
 /// Rotation about the base z axis by `yaw` (rad).
@@ -416,6 +428,10 @@ impl Task {
             TaskKind::MarkerFromCup => marker::place_from_cup(&p),
             TaskKind::PnpBowl => pnp_bowl::place(&p),
         };
+        let start = match eval_index {
+            Some(i) => start::eval_start(i),
+            None => start::training_start(seed),
+        };
         Layout {
             params: p,
             eval_index,
@@ -423,6 +439,7 @@ impl Task {
             objects,
             fixtures,
             goal,
+            start,
         }
     }
 
