@@ -151,8 +151,16 @@ impl AnyArm {
         }
     }
 
-    /// Reset to the home pose at rest (what the calibration does before
-    /// each trajectory).
+    /// Back to rest with the TCP at `tcp_to_base` (base frame), by a
+    /// joint-space move from home ([`crate::arm::SimArm::reset_to`]).
+    pub fn reset_to(&mut self, tcp_to_base: &Pose) -> Result<()> {
+        match self {
+            Self::Fr3(a) => a.reset_to(tcp_to_base),
+            Self::Ur5(a) => a.reset_to(tcp_to_base),
+        }
+    }
+
+    /// Reset to the home pose at rest.
     pub fn reset_home(&mut self) -> Result<()> {
         match self {
             Self::Fr3(a) => {
@@ -317,8 +325,9 @@ impl TaskEnv<AnyArm> {
         self.embodiment().kind()
     }
 
-    /// Run the calibration motion from the arm's home pose in the current
-    /// layout (resetting the arm there before each trajectory) and fit the
+    /// Run the calibration motion from the shared nominal start pose
+    /// ([`crate::tasks::start::nominal_start`]) in the current layout
+    /// (resetting the arm there before each trajectory) and fit the
     /// adapter; see [`crate::replay::calibrate`].
     pub fn calibrate<R: Rng + ?Sized>(
         &mut self,
@@ -326,9 +335,10 @@ impl TaskEnv<AnyArm> {
         adapter: ValidAdapterParams,
         rng: &mut R,
     ) -> Result<(ActionAdapter, CalibrationData)> {
+        let start = crate::tasks::start::nominal_start();
         crate::replay::calibrate(self.embodiment_mut(), calib, adapter, rng, |a, _| {
-            a.reset_home()
-                .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
+            a.reset_to(&start)
+                .map_err(|e| space_core::Error::arm_fault("the reset to the start pose", e))
         })
     }
 

@@ -157,10 +157,20 @@ pub struct SimArm<const N: usize, P, C> {
     grasp_since: Option<f64>,
     /// Whether the grasp-slip fault has fired this episode.
     slipped: bool,
+    /// The unit's joint-offset calibration error, rad (reading = true + offset).
+    offset: SVector<f64, N>,
+    /// The unit's feedback-gain tolerance per joint; `None` when all are 1.
+    feedback_gain: Option<SVector<f64, N>>,
+    /// The run-to-run variation's stream (re-seeded with the sensor noise).
+    var_rng: ChaCha8Rng,
+    tick_jitter: Normal<f64>,
+    posture: Normal<f64>,
 }
 
 /// Salt of the fault RNG's seed (kept apart from the sensor-noise stream).
 const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
+/// Salt of the run-to-run variation's RNG seed.
+const RUN_SEED_SALT: u64 = 0x7A21_A710_0000_0013;
 
 impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
     /// A simulated arm at joint configuration `q0`, holding still.
@@ -192,9 +202,18 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
                 reason: e.to_string(),
             })
         };
+        let offset = SVector::<f64, N>::from_fn(|i, _| unit.offset(i));
+        let gains = SVector::<f64, N>::from_fn(|i, _| unit.gain(i));
+        let feedback_gain = (gains.iter().any(|g| *g != 1.0)).then_some(gains);
+        let var = unit.run_to_run;
         let mut arm = Self {
             noise_pos: normal(unit.sensor_noise_pos)?,
             noise_rot: normal(unit.sensor_noise_rot)?,
+            tick_jitter: normal(var.tick_jitter)?,
+            posture: normal(var.start_posture_sd)?,
+            offset,
+            feedback_gain,
+            var_rng: ChaCha8Rng::seed_from_u64(config.seed ^ RUN_SEED_SALT),
             plant,
             controller,
             model,
@@ -223,10 +242,13 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         Ok(arm)
     }
 
-    /// Back to joint configuration `q` at rest, holding still; re-seeds the
-    /// sensor noise with `seed` if given.
+    /// Back to joint configuration `q` (rad, as the encoders read it: the
+    /// true joints are `q` minus the unit's joint offset) at rest, holding
+    /// still.
     pub fn reset(&mut self, q: &SVector<f64, N>) -> Result<()> {
-        self.plant.reset(q)?;
+        let (lo, hi) = (self.model.lower_limits(), self.model.upper_limits());
+        let q_true = SVector::<f64, N>::from_fn(|i, _| (q[i] - self.offset[i]).clamp(lo[i], hi[i]));
+        self.plant.reset(&q_true)?;
         self.controller.hold(q, &self.model)?;
         for h in self.history.iter_mut() {
             *h = (*q, SVector::zeros());
@@ -253,7 +275,11 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
     /// episode's start pose. Errors when the pose is out of reach (a
     /// residual above 0.1 mm / 1 mrad).
     pub fn joints_for(&self, tcp_to_base: &Pose) -> Result<SVector<f64, N>> {
-        let q = crate::controller::dls_ik(&self.model, &self.home, tcp_to_base, 300, 1e-3);
+        self.joints_from(&self.home, tcp_to_base)
+    }
+
+    fn joints_from(&self, from: &SVector<f64, N>, tcp_to_base: &Pose) -> Result<SVector<f64, N>> {
+        let q = crate::controller::dls_ik(&self.model, from, tcp_to_base, 300, 1e-3);
         let reached = self.model.tcp_pose(&q);
         let dp = (reached.position - tcp_to_base.position).norm();
         let dr = reached.rotation.angle_to(&tcp_to_base.rotation);
@@ -272,18 +298,42 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         Ok(q)
     }
 
-    /// Back to rest with the TCP at `tcp_to_base` (base frame): the joint
-    /// configuration [`SimArm::joints_for`] gives, then [`SimArm::reset`].
+    /// Back to rest with the TCP at `tcp_to_base` (base frame, as the arm
+    /// measures it): the joint configuration [`SimArm::joints_for`] gives
+    /// — from a home posture perturbed by the unit's
+    /// [`start_posture_sd`](crate::unit::RunVariation::start_posture_sd),
+    /// so a redundant arm ends in a slightly different posture each run —
+    /// then [`SimArm::reset`].
     pub fn reset_to(&mut self, tcp_to_base: &Pose) -> Result<()> {
-        let q = self.joints_for(tcp_to_base)?;
+        let from = if self.unit.run_to_run.start_posture_sd > 0.0 {
+            let d = SVector::<f64, N>::from_fn(|_, _| self.posture.sample(&mut self.var_rng));
+            self.home + d
+        } else {
+            self.home
+        };
+        let q = match self.joints_from(&from, tcp_to_base) {
+            Ok(q) => q,
+            Err(_) => self.joints_for(tcp_to_base)?,
+        };
         self.reset(&q)
     }
 
-    /// Re-seed the sensor noise (a new rollout seed) and the fault draws.
+    /// Re-seed the sensor noise (a new rollout seed), the fault draws and
+    /// the run-to-run variation ([`crate::unit::RunVariation`]): draws this
+    /// run's friction factor now; the tick jitter and the start posture
+    /// come from the same stream.
     pub fn reseed(&mut self, seed: u64) {
         self.config.seed = seed;
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.fault_rng = ChaCha8Rng::seed_from_u64(seed ^ FAULT_SEED_SALT);
+        self.var_rng = ChaCha8Rng::seed_from_u64(seed ^ RUN_SEED_SALT);
+        let sd = self.unit.run_to_run.friction_log_sd;
+        let factor = if sd > 0.0 {
+            Normal::new(0.0, sd).map_or(1.0, |n| n.sample(&mut self.var_rng).exp())
+        } else {
+            1.0
+        };
+        self.plant.set_friction_scale(factor);
     }
 
     /// Inject `plan`'s faults into every episode from now on (see
@@ -296,7 +346,7 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
             .latency_spike
             .map_or(0, |l| (l.extra_s / self.plant.dt()).round() as usize);
         let len = self.latency_steps + extra + 1;
-        let now = (self.plant.q(), self.plant.qd());
+        let now = (self.read_q(), self.plant.qd());
         self.history.clear();
         self.history.resize(len, now);
         self.head = 0;
@@ -361,7 +411,8 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         self.plant.set_payload(payload)
     }
 
-    /// The true TCP pose (no sensor noise), base frame.
+    /// The true TCP pose (no sensor noise, no joint-offset error), base
+    /// frame.
     pub fn true_tcp(&self) -> Pose {
         self.model.tcp_pose(&self.plant.q())
     }
@@ -390,8 +441,14 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         self.home
     }
 
+    /// The joint reading now, rad: the true joints plus the unit's
+    /// joint-offset calibration error.
+    pub fn read_q(&self) -> SVector<f64, N> {
+        self.plant.q() + self.offset
+    }
+
     fn sample_tcp(&mut self) -> Pose {
-        let truth = self.model.tcp_pose(&self.plant.q());
+        let truth = self.model.tcp_pose(&self.read_q());
         let dp = Vector3::from_fn(|_, _| self.noise_pos.sample(&mut self.rng));
         let dr = Vector3::from_fn(|_, _| self.noise_rot.sample(&mut self.rng));
         truth.apply_delta(&CartesianDelta::new(dp, dr))
@@ -407,11 +464,17 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
     fn physics_step(&mut self) -> Result<()> {
         // Record the current reading, hand the controller the delayed one.
         let len = self.history.len();
-        self.history[self.head] = (self.plant.q(), self.plant.qd());
+        self.history[self.head] = (self.read_q(), self.plant.qd());
         self.head = (self.head + 1) % len;
         let (q_seen, qd_seen) = self.reading(self.latency_steps);
         let dt = self.plant.dt();
         let mut tau = self.controller.torque(&q_seen, &qd_seen, &self.model, dt);
+        if let Some(k) = &self.feedback_gain {
+            // Gravity compensation is served as computed; the feedback part
+            // carries the unit's gain tolerance.
+            let g = self.model.gravity_torque(&q_seen);
+            tau = g + k.component_mul(&(tau - g));
+        }
         if self.torque_scale < 1.0 {
             let limit = self.model.effort_limits() * self.torque_scale;
             for i in 0..N {
@@ -485,10 +548,18 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
         }
     }
 
-    /// Physics steps from the episode start to the end of tick `k` (0-based).
-    fn steps_until_tick_end(&self, k: u64) -> u64 {
+    /// Physics steps from the episode start to the end of tick `k`
+    /// (0-based): the nominal instant plus this tick's jitter, never less
+    /// than half a period after the current step.
+    fn steps_until_tick_end(&mut self, k: u64) -> u64 {
         let per_tick = 1.0 / (self.config.control_rate_hz * self.plant.dt());
-        ((k + 1) as f64 * per_tick).round() as u64
+        let jitter = if self.unit.run_to_run.tick_jitter > 0.0 {
+            self.tick_jitter.sample(&mut self.var_rng) / self.plant.dt()
+        } else {
+            0.0
+        };
+        let end = ((k + 1) as f64 * per_tick + jitter).round() as u64;
+        end.max(self.steps + (per_tick / 2.0).round().max(1.0) as u64)
     }
 
     fn tick(&mut self, command: &Vec6, gripper_target: f64) -> Result<ArmTick> {
@@ -563,7 +634,7 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> Arm for SimArm<N, P, C>
         Ok(ArmObs {
             tcp_to_base: self.measured,
             gripper_width: self.gripper_width(),
-            q: self.plant.q(),
+            q: self.read_q(),
         })
     }
 }

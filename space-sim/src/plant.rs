@@ -70,7 +70,7 @@ pub trait JointPlant<const N: usize> {
     /// Joint velocities, rad/s.
     fn qd(&self) -> SVector<f64, N>;
     /// Apply commanded joint torques `tau` (N·m) for one physics step. The
-    /// plant applies its own actuator gains, friction and torque limits.
+    /// plant applies its own friction and torque limits.
     /// A NaN or diverging state is an [`Error::Diverged`].
     fn step(&mut self, tau: &SVector<f64, N>) -> Result<()>;
     /// Put the arm at `q` (rad) at rest, time to 0, objects to their start.
@@ -97,6 +97,10 @@ pub trait JointPlant<const N: usize> {
     fn slip_grasp(&mut self) -> bool {
         false
     }
+    /// Scale every joint's friction (Coulomb and viscous) by `scale` (> 0)
+    /// from now on, relative to the unit's: a run's friction variation
+    /// ([`crate::unit::RunVariation`]). The default ignores it.
+    fn set_friction_scale(&mut self, _scale: f64) {}
 }
 
 /// The joint state a plant integrates (what [`JointPlant`] reads out).
@@ -154,11 +158,13 @@ pub struct NominalPlant<const N: usize> {
     state: JointState<N>,
     payload: Option<Payload>,
     armature: SVector<f64, N>,
+    /// The run's friction factor ([`JointPlant::set_friction_scale`]).
+    friction_scale: f64,
 }
 
 impl<const N: usize> NominalPlant<N> {
-    /// A plant from a nominal model, a hardware unit (friction and gains are
-    /// applied; mass scale is not) and a physics step `dt` (s).
+    /// A plant from a nominal model, a hardware unit (friction is applied;
+    /// mass scale is not) and a physics step `dt` (s).
     pub fn new(model: NominalModel<N>, unit: HardwareUnit, dt: f64) -> Result<Self> {
         unit.check(N)?;
         if !(dt.is_finite() && dt > 0.0 && dt <= 0.01) {
@@ -175,6 +181,7 @@ impl<const N: usize> NominalPlant<N> {
             state: JointState::at_rest(SVector::zeros()),
             payload: None,
             armature: SVector::zeros(),
+            friction_scale: 1.0,
         })
     }
 
@@ -201,6 +208,12 @@ impl<const N: usize> NominalPlant<N> {
 impl<const N: usize> JointPlant<N> for NominalPlant<N> {
     joint_state_readouts!(dt: dt, state: state);
 
+    fn set_friction_scale(&mut self, scale: f64) {
+        if scale.is_finite() && scale > 0.0 {
+            self.friction_scale = scale;
+        }
+    }
+
     fn step(&mut self, tau: &SVector<f64, N>) -> Result<()> {
         let m = self.model.mass_matrix(&self.state.q);
         let effort = self.model.effort_limits();
@@ -209,17 +222,21 @@ impl<const N: usize> JointPlant<N> for NominalPlant<N> {
         let mut rhs = -bias;
         let mut m_eff = m;
         for i in 0..N {
-            // Actuator torque limit, then the unit's actuator gain.
+            // Actuator torque limit (the torque is served as asked).
             let t = if tau[i].is_nan() {
                 tau[i]
             } else {
                 tau[i].clamp(-effort[i], effort[i])
             };
-            rhs[i] += self.unit.gain(i) * t - self.unit.viscous(i) * self.state.qd[i];
+            let (viscous, coulomb) = (
+                self.unit.viscous(i) * self.friction_scale,
+                self.unit.coulomb(i) * self.friction_scale,
+            );
+            rhs[i] += t - viscous * self.state.qd[i];
             // Coulomb friction, regularised (smooth sign over 0.01 rad/s).
-            rhs[i] -= self.unit.coulomb(i) * (self.state.qd[i] / 0.01).tanh();
+            rhs[i] -= coulomb * (self.state.qd[i] / 0.01).tanh();
             // Implicit viscous term for stability.
-            m_eff[(i, i)] += self.dt * self.unit.viscous(i) + self.armature[i];
+            m_eff[(i, i)] += self.dt * viscous + self.armature[i];
         }
         if let Some(p) = self.payload {
             // Point mass at the payload COM: τ_g = J_pᵀ m g, M += m J_pᵀ J_p.

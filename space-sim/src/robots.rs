@@ -201,6 +201,9 @@ impl<const N: usize> JointPlant<N> for AnyPlant<N> {
     fn slip_grasp(&mut self) -> bool {
         self.inner_mut().slip_grasp()
     }
+    fn set_friction_scale(&mut self, scale: f64) {
+        self.inner_mut().set_friction_scale(scale)
+    }
 }
 
 /// Everything that defines one simulated arm setting. Validate with

@@ -1,6 +1,22 @@
 //! Hardware units: what makes one physical arm differ from another of the
-//! same model. Applied to the *true plant* only; the controllers' nominal
-//! model always stays as published.
+//! same model, and one run from the next on the same arm. Applied to the
+//! *true plant* and the arm's sensing only; the controllers' nominal model
+//! always stays as published, and gravity compensation always uses it (as
+//! on a real FR3, whose joint torque sensors make it serve the torque it is
+//! asked for: nothing scales the served torque).
+//!
+//! **Unit to unit** ([`HardwareUnit`]): joint Coulomb and viscous friction
+//! (rapier's joint friction holds a joint at rest up to the same torque, so
+//! stiction equals the Coulomb level), link masses (cabling; the last body
+//! carries the gripper), the tolerance of the joint controller's feedback
+//! gains, joint-offset calibration error (a few mrad), sensor noise and
+//! latency. A fleet, and unit 2, are draws from one distribution
+//! ([`HardwareUnit::sample`]).
+//!
+//! **Run to run** ([`RunVariation`]): per rollout seed, the policy tick's
+//! period jitters, joint friction varies (temperature, lubrication), and the
+//! joint-space move to the start pose ends in a slightly different posture
+//! (a redundant arm's null space), besides the sensor noise.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -23,9 +39,13 @@ pub struct HardwareUnit {
     pub coulomb_friction: Vec<f64>,
     /// Viscous joint friction, N·m·s/rad per joint. Default: none.
     pub viscous_friction: Vec<f64>,
-    /// Actuator torque gain per joint: the torque delivered is
-    /// `gain × commanded` (motor constant and gear wear). Default 1.
-    pub torque_gain: Vec<f64>,
+    /// Tolerance of the joint controller's feedback gains, per joint
+    /// (dimensionless, 1 = nominal): the controller's torque minus its
+    /// nominal gravity compensation is scaled by it; gravity compensation
+    /// is served as computed. Default 1. (Serialised before as
+    /// `torque_gain`, which is read as this.)
+    #[serde(alias = "torque_gain")]
+    pub feedback_gain: Vec<f64>,
     /// Scale of each moving body's mass and inertia (dimensionless, 1 =
     /// as published). Default 1.
     pub mass_scale: Vec<f64>,
@@ -38,6 +58,66 @@ pub struct HardwareUnit {
     /// Sensor latency, s: the controller sees the state this long ago.
     /// Rounded to physics steps. Default 0.
     pub latency: f64,
+    /// Joint-offset calibration error per joint, rad: the encoders read
+    /// `q_true + offset`, so the arm believes its TCP is where the nominal
+    /// model puts it at the read angles. Default none.
+    pub joint_offset: Vec<f64>,
+    /// How runs on this unit differ from each other. Default
+    /// [`RunVariation::default`] (the ideal unit has none).
+    pub run_to_run: RunVariation,
+}
+
+/// How two runs on one arm differ (drawn per rollout seed, see the module
+/// docs). All zero: runs differ only by the sensor noise.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunVariation {
+    /// Standard deviation of each policy tick's end instant, s (rounded to
+    /// physics steps; a tick never lasts less than half the nominal
+    /// period). Default 0.002 (a policy loop on a workstation at 15 Hz).
+    pub tick_jitter: f64,
+    /// Standard deviation of the log of a per-run factor on every joint's
+    /// friction (dimensionless; temperature and lubrication). Default 0.25,
+    /// the one value calibrated on a replay: it puts the FR3 unit-1 → unit-1
+    /// command replay at the paper's 6.3 mm (space-sim README, "Physics
+    /// calibration").
+    pub friction_log_sd: f64,
+    /// Standard deviation of the per-joint perturbation of the start of the
+    /// joint-space move to the start pose, rad: on a redundant arm the move
+    /// ends in a slightly different posture. Default 0.05.
+    pub start_posture_sd: f64,
+}
+
+impl Default for RunVariation {
+    fn default() -> Self {
+        Self {
+            tick_jitter: 0.002,
+            friction_log_sd: 0.25,
+            start_posture_sd: 0.05,
+        }
+    }
+}
+
+impl RunVariation {
+    /// No run-to-run variation.
+    pub const NONE: RunVariation = RunVariation {
+        tick_jitter: 0.0,
+        friction_log_sd: 0.0,
+        start_posture_sd: 0.0,
+    };
+
+    fn check(&self) -> std::result::Result<(), String> {
+        for (name, x, max) in [
+            ("tick_jitter", self.tick_jitter, 0.02),
+            ("friction_log_sd", self.friction_log_sd, 1.0),
+            ("start_posture_sd", self.start_posture_sd, 0.3),
+        ] {
+            if !(x.is_finite() && (0.0..=max).contains(&x)) {
+                return Err(format!("run_to_run.{name} = {x} must be in [0, {max}]"));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for HardwareUnit {
@@ -46,11 +126,13 @@ impl Default for HardwareUnit {
             name: "nominal".into(),
             coulomb_friction: Vec::new(),
             viscous_friction: Vec::new(),
-            torque_gain: Vec::new(),
+            feedback_gain: Vec::new(),
             mass_scale: Vec::new(),
             sensor_noise_pos: 5e-5,
             sensor_noise_rot: 1e-4,
             latency: 0.0,
+            joint_offset: Vec::new(),
+            run_to_run: RunVariation::default(),
         }
     }
 }
@@ -131,18 +213,30 @@ impl std::str::FromStr for UnitPreset {
     }
 }
 
+/// The documented unit-to-unit spread ([`HardwareUnit::sample`]): unit 2
+/// and the default fleet are drawn with it. Calibrated on the paper's FR3
+/// unit-1 → unit-2 command replay (32.6 mm; 26.6 mm simulated, space-sim
+/// README "Physics calibration"): friction σ_log 0.6, feedback gains and
+/// link masses ±10 % at 1σ, joint offsets 6 mrad at 1σ, up to 6 ms latency.
+pub const FLEET_SPREAD: f64 = 0.6;
+
+/// The seed unit 2 is drawn with (fixed before any measurement).
+pub const UNIT_2_SEED: u64 = 2;
+
 /// A per-joint value, with the default where the vector is shorter.
 fn at(v: &[f64], i: usize, default: f64) -> f64 {
     v.get(i).copied().unwrap_or(default)
 }
 
 impl HardwareUnit {
-    /// An ideal unit: no friction, unit gains and masses, no noise.
+    /// An ideal unit: no friction, unit gains and masses, no noise, no
+    /// run-to-run variation.
     pub fn ideal() -> Self {
         Self {
             name: "ideal".into(),
             sensor_noise_pos: 0.0,
             sensor_noise_rot: 0.0,
+            run_to_run: RunVariation::NONE,
             ..Default::default()
         }
     }
@@ -156,26 +250,23 @@ impl HardwareUnit {
             name: "fr3-unit-1".into(),
             coulomb_friction: vec![0.2; 7],
             viscous_friction: vec![0.02; 7],
-            torque_gain: vec![1.0; 7],
+            feedback_gain: vec![1.0; 7],
             mass_scale: vec![1.0; 7],
             ..Default::default()
         }
     }
 
-    /// FR3 unit 2: a worn unit of the same model — 2.5× the joint friction
-    /// on the shoulder and elbow, weaker actuators on joints 2 and 4 (torque
-    /// sensor calibration, gear wear), heavier links (cabling), 2 ms
-    /// latency.
+    /// FR3 unit 2: another unit of the same model, drawn from the
+    /// unit-to-unit distribution around unit 1 ([`HardwareUnit::sample`]
+    /// with [`FLEET_SPREAD`], seed [`UNIT_2_SEED`]).
     pub fn fr3_unit_2() -> Self {
-        Self {
-            name: "fr3-unit-2".into(),
-            coulomb_friction: vec![0.5, 0.6, 0.45, 0.55, 0.3, 0.25, 0.2],
-            viscous_friction: vec![0.08, 0.1, 0.08, 0.1, 0.05, 0.05, 0.05],
-            torque_gain: vec![0.98, 0.93, 0.97, 0.94, 0.97, 0.98, 1.0],
-            mass_scale: vec![1.03, 1.05, 1.03, 1.05, 1.03, 1.03, 1.03],
-            latency: 0.002,
-            ..Default::default()
-        }
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(UNIT_2_SEED);
+        Self::sample(
+            &Self::fr3_unit_1(),
+            "fr3-unit-2".into(),
+            FLEET_SPREAD,
+            &mut rng,
+        )
     }
 
     /// UR5 unit 1: CB3 joint friction as a position-controlled arm's servo
@@ -185,7 +276,7 @@ impl HardwareUnit {
             name: "ur5-unit-1".into(),
             coulomb_friction: vec![1.5, 1.5, 1.0, 0.4, 0.4, 0.4],
             viscous_friction: vec![0.3, 0.3, 0.2, 0.1, 0.1, 0.1],
-            torque_gain: vec![1.0; 6],
+            feedback_gain: vec![1.0; 6],
             mass_scale: vec![1.0; 6],
             ..Default::default()
         }
@@ -197,17 +288,27 @@ impl HardwareUnit {
         name.parse::<UnitPreset>().map(UnitPreset::unit)
     }
 
-    /// A random unit around `base` for many-unit fleets: each friction
-    /// scaled by a log-normal factor (σ = `spread`), each torque gain and
-    /// mass scale multiplied by `1 + N(0, spread/4)`, clamped to [0.7, 1.3].
-    /// Deterministic for the `rng` state.
+    /// A random unit of the same model as `base` (the unit-to-unit
+    /// distribution; `spread` scales it, [`FLEET_SPREAD`] is the
+    /// documented one): each joint's friction scaled by a log-normal factor
+    /// (σ = `spread`); each feedback gain and link mass scale multiplied by
+    /// `1 + N(0, spread/6)`, clamped to [0.7, 1.3]; a joint offset
+    /// `N(0, spread/100)` rad per joint; a
+    /// latency uniform in [0, spread/100] s added to the base's. Deterministic
+    /// for the `rng` state.
     pub fn sample<R: Rng + ?Sized>(base: &Self, name: String, spread: f64, rng: &mut R) -> Self {
-        let n = Normal::new(0.0, spread.max(0.0)).unwrap_or(Normal::new(0.0, 0.0).unwrap());
-        let n4 = Normal::new(0.0, spread.max(0.0) / 4.0).unwrap_or(Normal::new(0.0, 0.0).unwrap());
+        let normal =
+            |sd: f64| Normal::new(0.0, sd.max(0.0)).unwrap_or(Normal::new(0.0, 0.0).unwrap());
+        let spread = if spread.is_finite() {
+            spread.max(0.0)
+        } else {
+            0.0
+        };
+        let (n, n6, off) = (normal(spread), normal(spread / 6.0), normal(spread / 100.0));
         let dof = base
             .coulomb_friction
             .len()
-            .max(base.torque_gain.len())
+            .max(base.feedback_gain.len())
             .max(base.mass_scale.len());
         let mut unit = base.clone();
         unit.name = name;
@@ -217,12 +318,16 @@ impl HardwareUnit {
         unit.viscous_friction = (0..dof)
             .map(|i| at(&base.viscous_friction, i, 0.0) * n.sample(rng).exp())
             .collect();
-        unit.torque_gain = (0..dof)
-            .map(|i| (at(&base.torque_gain, i, 1.0) * (1.0 + n4.sample(rng))).clamp(0.7, 1.3))
+        unit.feedback_gain = (0..dof)
+            .map(|i| (at(&base.feedback_gain, i, 1.0) * (1.0 + n6.sample(rng))).clamp(0.7, 1.3))
             .collect();
         unit.mass_scale = (0..dof)
-            .map(|i| (at(&base.mass_scale, i, 1.0) * (1.0 + n4.sample(rng))).clamp(0.7, 1.3))
+            .map(|i| (at(&base.mass_scale, i, 1.0) * (1.0 + n6.sample(rng))).clamp(0.7, 1.3))
             .collect();
+        unit.joint_offset = (0..dof)
+            .map(|i| at(&base.joint_offset, i, 0.0) + off.sample(rng))
+            .collect();
+        unit.latency = (base.latency + rng.random_range(0.0..=spread / 100.0)).min(0.5);
         unit
     }
 
@@ -237,7 +342,8 @@ impl HardwareUnit {
         for (field, v, lo_ok) in [
             ("coulomb_friction", &self.coulomb_friction, true),
             ("viscous_friction", &self.viscous_friction, true),
-            ("torque_gain", &self.torque_gain, false),
+            ("feedback_gain", &self.feedback_gain, false),
+            ("joint_offset", &self.joint_offset, true),
             ("mass_scale", &self.mass_scale, false),
         ] {
             if !v.is_empty() && v.len() != dof {
@@ -248,7 +354,9 @@ impl HardwareUnit {
             }
             for &x in v.iter() {
                 let ok = x.is_finite()
-                    && if lo_ok {
+                    && if field == "joint_offset" {
+                        x.abs() <= 0.1
+                    } else if lo_ok {
                         (0.0..=100.0).contains(&x)
                     } else {
                         x > 0.0 && x <= 3.0
@@ -258,6 +366,9 @@ impl HardwareUnit {
                 }
             }
         }
+        self.run_to_run
+            .check()
+            .map_err(|reason| bad("run_to_run", reason))?;
         for (field, x, max) in [
             ("sensor_noise_pos", self.sensor_noise_pos, 0.01),
             ("sensor_noise_rot", self.sensor_noise_rot, 0.1),
@@ -280,9 +391,14 @@ impl HardwareUnit {
         at(&self.viscous_friction, i, 0.0)
     }
 
-    /// Torque gain of joint `i`.
+    /// Feedback-gain tolerance of joint `i`.
     pub fn gain(&self, i: usize) -> f64 {
-        at(&self.torque_gain, i, 1.0)
+        at(&self.feedback_gain, i, 1.0)
+    }
+
+    /// Joint-offset calibration error of joint `i`, rad.
+    pub fn offset(&self, i: usize) -> f64 {
+        at(&self.joint_offset, i, 0.0)
     }
 
     /// Mass scale of moving body `i + 1` (moved by joint `i`).

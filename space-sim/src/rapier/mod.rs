@@ -32,8 +32,9 @@
 //!   grasping](#gripper-and-grasping)); their 15–20 g stay in the last body's
 //!   mass at the reference opening.
 //! * **Torques.** rapier has no joint-torque input: each step the commanded
-//!   torque is clipped to the URDF effort limit, multiplied by the unit's
-//!   [`HardwareUnit::gain`](crate::HardwareUnit::gain), and applied as a pair of
+//!   torque is clipped to the URDF effort limit and applied (served as asked,
+//!   as a torque-sensed arm does; a unit's gain tolerance acts on the
+//!   controller's feedback in [`SimArm`](crate::arm::SimArm)) as a pair of
 //!   body torques `+τ·a` on the child body and `−τ·a` on the parent body (`a` =
 //!   the joint axis in the world frame). A pure couple on two bodies joined by a
 //!   revolute joint is exactly a generalized force `τ` on that joint and nothing
@@ -42,7 +43,8 @@
 //!   damping (integrated implicitly; it replaces rapier's 0.1 default), its
 //!   Coulomb friction the multibody's per-DoF dry friction (MuJoCo's
 //!   `frictionloss`: a velocity constraint whose impulse is bounded by `friction
-//!   · dt`, so it holds the joint still up to that torque).
+//!   · dt`, so it holds the joint still up to that torque). A run's friction
+//!   factor ([`RunVariation`](crate::unit::RunVariation)) scales both.
 //! * **Armature.** Rotor inertia on the mass-matrix diagonal
 //!   ([`RapierPlantConfig::armature`]; the FR3 defaults are MuJoCo Menagerie's).
 //!   The nominal model has none: a source of mismatch under acceleration, none

@@ -61,8 +61,6 @@ struct JointTable<const N: usize> {
     axis: [RVector; N],
     /// Effort limits, N·m.
     effort: [f64; N],
-    /// The unit's torque gains.
-    gain: [f64; N],
     /// Position limits, rad.
     lower: [f64; N],
     upper: [f64; N],
@@ -71,12 +69,11 @@ struct JointTable<const N: usize> {
 }
 
 impl<const N: usize> JointTable<N> {
-    fn new(model: &RobotModel, unit: &HardwareUnit, reference: &Reference<N>) -> Self {
+    fn new(model: &RobotModel, reference: &Reference<N>) -> Self {
         let (lower, upper) = (reference.lower, reference.upper);
         Self {
             axis: std::array::from_fn(|i| rvec(&model.joints[i].axis.into_inner())),
             effort: std::array::from_fn(|i| model.joints[i].limits.effort),
-            gain: std::array::from_fn(|i| unit.gain(i)),
             limited: std::array::from_fn(|i| {
                 model.joints[i].kind == JointKind::Revolute
                     && lower[i].is_finite()
@@ -129,8 +126,8 @@ impl<const N: usize> std::fmt::Debug for RapierPlant<N> {
 
 impl<const N: usize> RapierPlant<N> {
     /// Builds the plant of `model` (which must have `N` revolute or
-    /// continuous arm joints) with hardware unit `unit` (friction, torque
-    /// gains and mass scales are applied; it must be valid for `N` joints)
+    /// continuous arm joints) with hardware unit `unit` (friction and
+    /// mass scales are applied; it must be valid for `N` joints)
     /// and scene/physics settings `config`. The arm starts at rest at the
     /// reference configuration (every joint at 0 clamped into its limits).
     pub fn new(model: &RobotModel, unit: HardwareUnit, config: RapierPlantConfig) -> Result<Self> {
@@ -161,7 +158,7 @@ impl<const N: usize> RapierPlant<N> {
             name: model.name.clone(),
             gravity: rvec(&config.gravity),
             params: integration_parameters(&config),
-            joints: JointTable::new(model, &unit, &reference),
+            joints: JointTable::new(model, &reference),
             unit,
             pipeline: PhysicsPipeline::new(),
             pristine: world.clone(),
@@ -205,7 +202,7 @@ impl<const N: usize> RapierPlant<N> {
     }
 
     /// The joint torques applied in the last step (after the effort-limit
-    /// clip and the unit's torque gain), N·m.
+    /// clip), N·m.
     pub fn applied_torque(&self) -> SVector<f64, N> {
         self.applied
     }
@@ -512,13 +509,12 @@ impl<const N: usize> RapierPlant<N> {
         }
     }
 
-    /// Applies `tau` (N·m) clipped to the effort limits, times the unit's
-    /// torque gains, as `±τ·axis` body torques (reset first).
+    /// Applies `tau` (N·m) clipped to the effort limits as `±τ·axis` body
+    /// torques (reset first).
     fn apply_torques(&mut self, tau: &SVector<f64, N>) {
         let mut body_torque = [RVector::ZERO; N];
         for i in 0..N {
-            let t =
-                tau[i].clamp(-self.joints.effort[i], self.joints.effort[i]) * self.joints.gain[i];
+            let t = tau[i].clamp(-self.joints.effort[i], self.joints.effort[i]);
             self.applied[i] = t;
             let Some(rb) = self.world.bodies.get(self.arm.links[i]) else {
                 continue;
@@ -653,8 +649,26 @@ fn bad_box(name: &'static str, what: &str, i: usize, pose: &Pose, len: usize) ->
 impl<const N: usize> JointPlant<N> for RapierPlant<N> {
     joint_state_readouts!(dt: config.dt, state: state);
 
-    /// One physics step: `tau` (N·m) clipped to the effort limits, times the
-    /// unit's torque gains, applied as `±τ·axis` body torques; friction,
+    /// Scales the multibody's per-DoF Coulomb friction and damping to
+    /// `scale` × the unit's (kept across resets until changed).
+    fn set_friction_scale(&mut self, scale: f64) {
+        if !(scale.is_finite() && scale > 0.0) {
+            return;
+        }
+        let dof = self.multibody.dof;
+        for world in [&mut self.world, &mut self.pristine] {
+            if let Some((mb, _)) = world.multibody_joints.get_mut(self.multibody.handle) {
+                for (i, &d) in dof.iter().enumerate() {
+                    mb.damping_mut()[d] = self.unit.viscous(i) * scale;
+                    mb.frictions_mut()[d] = self.unit.coulomb(i) * scale;
+                }
+            }
+        }
+    }
+
+    /// One physics step: `tau` (N·m) clipped to the effort limits, applied
+    /// as `±τ·axis` body torques (the arm serves the torque it is asked
+    /// for); friction,
     /// armature, limits and contacts act inside rapier. A non-finite command
     /// is rejected before stepping; a non-finite or runaway state
     /// (|q̇| > [`RUNAWAY_JOINT_VELOCITY`]) after it is an

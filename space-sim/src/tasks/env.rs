@@ -172,7 +172,7 @@ impl<const N: usize> Embodiment for SimArm<N, AnyPlant<N>, AnyController<N>> {
 
     fn joint_positions(&self, out: &mut Vec<f64>) {
         out.clear();
-        out.extend_from_slice(self.plant().q().as_slice());
+        out.extend_from_slice(self.read_q().as_slice());
     }
 
     fn finger_width(&self) -> f64 {

@@ -70,6 +70,7 @@ mod scene;
 mod stack;
 pub mod start;
 mod sweep;
+pub mod tracking;
 
 pub use env::{Embodiment, EmbodimentInfo, Fr3TaskEnv, Scene, TaskEnv, Ur5TaskEnv};
 pub use obs::TaskObs;

@@ -317,7 +317,9 @@ impl std::str::FromStr for LayoutMode {
 pub struct Fleet {
     /// Number of units. Default 20, range [`Fleet::UNITS`] = [1, 1000].
     pub units: usize,
-    /// Spread passed to [`HardwareUnit::sample`]. Default 0.3, range
+    /// Spread passed to [`HardwareUnit::sample`]. Default
+    /// [`crate::unit::FLEET_SPREAD`] (the documented unit-to-unit
+    /// distribution, the one unit 2 is drawn from), range
     /// [`Fleet::SPREAD`] = [0, 1].
     pub spread: f64,
     /// Seed of the fleet. Default 0.
@@ -328,7 +330,7 @@ impl Default for Fleet {
     fn default() -> Self {
         Self {
             units: 20,
-            spread: 0.3,
+            spread: crate::unit::FLEET_SPREAD,
             seed: 0,
         }
     }
