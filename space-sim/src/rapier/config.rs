@@ -28,6 +28,12 @@ pub struct TableConfig {
     pub center_xy: Vector2<f64>,
     /// Coulomb friction coefficient of the table surface. Default 1.0.
     pub friction: f64,
+    /// Depth of the floor below the table top, m (> the table's thickness).
+    /// Default 0.75. The floor is an unbounded fixed plane (a rapier
+    /// half-space, so nothing tunnels through it) with the table's
+    /// friction: an object pushed off the table lands on it and stays in
+    /// the world.
+    pub floor_below: f64,
 }
 
 impl Default for TableConfig {
@@ -37,6 +43,7 @@ impl Default for TableConfig {
             size: Vector3::new(1.4, 1.2, 0.05),
             center_xy: Vector2::new(0.4, 0.0),
             friction: 1.0,
+            floor_below: 0.75,
         }
     }
 }
@@ -52,19 +59,28 @@ impl TableConfig {
         )
     }
 
+    /// Height of the floor in the base frame, m.
+    pub fn floor_height(&self) -> f64 {
+        self.top_height - self.floor_below
+    }
+
     fn check(&self) -> Result<()> {
         let ok = self.top_height.is_finite()
             && self.size.iter().all(|s| s.is_finite() && *s > 0.0)
             && self.center_xy.iter().all(|c| c.is_finite())
             && self.friction.is_finite()
-            && self.friction >= 0.0;
+            && self.friction >= 0.0
+            && self.floor_below.is_finite()
+            && self.floor_below > self.size.z
+            && self.floor_below <= 10.0;
         if ok {
             return Ok(());
         }
         Err(invalid(
             "table",
             format!("{self:?}"),
-            "height and centre finite, sizes > 0, friction ≥ 0",
+            "height and centre finite, sizes > 0, friction ≥ 0, floor below the \
+             table's underside and at most 10 m down",
         ))
     }
 }
@@ -225,6 +241,13 @@ pub struct GripperConfig {
     /// A finger pad within this distance of an object's face counts as
     /// touching it, m. Default 0.002.
     pub contact_tolerance: f64,
+    /// Deepest a finger pad may sit inside the object's face it touches for
+    /// a grasp to start, m. Default 0.001: contacts are soft constraints, so
+    /// a pad pressing a box sits a fraction of a millimetre inside it; a pad
+    /// deeper than this is not touching the face but cutting through the
+    /// box (a box wider than the opening, or the fingers placed around it
+    /// from inside), and no grasp starts.
+    pub max_pad_penetration: f64,
     /// Least overlap of the finger pads and the object along the pads'
     /// width and length (TCP x and z), m. Default 0.005.
     pub min_pad_overlap: f64,
@@ -243,6 +266,7 @@ impl Default for GripperConfig {
             time_constant: 0.05,
             max_speed: 0.15,
             contact_tolerance: 0.002,
+            max_pad_penetration: 0.001,
             min_pad_overlap: 0.005,
             max_misalignment: 0.35,
             release_margin: 0.002,
@@ -258,6 +282,7 @@ impl GripperConfig {
             && self.max_speed > 0.0
             && [
                 self.contact_tolerance,
+                self.max_pad_penetration,
                 self.min_pad_overlap,
                 self.release_margin,
             ]
@@ -321,6 +346,19 @@ pub struct RapierPlantConfig {
     /// stale normal pushes on a finger still a centimetre away) and skips
     /// the per-step joint contact filtering a grasp relies on.
     pub contact_recycle_distance: f64,
+    /// Natural frequency of rapier's soft contact constraints, Hz (rapier's
+    /// `contact_softness` and `static_contact_softness`). Default 500.
+    /// rapier's own defaults (30 Hz, 60 Hz against a fixed body, damping
+    /// ratio 10) are springs whose stiffness scales with the contact's
+    /// effective mass: a 100 g box under the arm's servo force (a few
+    /// hundred newtons at the command clip) sank 7–20 mm into the table,
+    /// far enough to be squeezed through it. At 500 Hz and damping ratio 1
+    /// the same pushes sink it by at most about 3 mm (its tilted edge; flat
+    /// under a millimetre), measured in `tests/contacts_hold.rs`; 250 Hz
+    /// still let it sink 4 mm.
+    pub contact_frequency: f64,
+    /// Damping ratio of the soft contact constraints. Default 1.
+    pub contact_damping_ratio: f64,
     /// Continuous collision detection. Default `false`: at 1 kHz with
     /// rapier's 2 cm speculative contacts, tunnelling needs 20 m/s, far
     /// beyond the arm's and the objects' speeds; CCD only costs time.
@@ -341,6 +379,8 @@ impl Default for RapierPlantConfig {
             gripper: GripperConfig::default(),
             arm_friction: 1.0,
             contact_recycle_distance: 0.0,
+            contact_frequency: 500.0,
+            contact_damping_ratio: 1.0,
             ccd: false,
         }
     }
@@ -451,6 +491,23 @@ impl RapierPlantConfig {
                 "contact_recycle_distance",
                 self.contact_recycle_distance.to_string(),
                 "must be in [0, 0.1] m",
+            ));
+        }
+        if !(self.contact_frequency.is_finite() && (1.0..=1.0e5).contains(&self.contact_frequency))
+        {
+            return Err(invalid(
+                "contact_frequency",
+                self.contact_frequency.to_string(),
+                "must be in [1, 1e5] Hz",
+            ));
+        }
+        if !(self.contact_damping_ratio.is_finite()
+            && (0.0..=100.0).contains(&self.contact_damping_ratio))
+        {
+            return Err(invalid(
+                "contact_damping_ratio",
+                self.contact_damping_ratio.to_string(),
+                "must be in [0, 100]",
             ));
         }
         if !(self.arm_friction.is_finite() && self.arm_friction >= 0.0) {

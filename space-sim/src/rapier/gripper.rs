@@ -22,6 +22,12 @@ use super::world::{set_object_contacts_with_arm, World};
 use crate::model::{Attachment, GripperJoint, JointKind, RobotModel};
 use crate::{Error, Result};
 
+/// A grasp may start only while the closing command (0 open, 1 closed) is
+/// above this: the gripper is closing past its midpoint. A command of 1e-5
+/// (a policy's "open" with noise) moves the fingers by 1e-5 of their stroke
+/// and never grasps.
+pub(crate) const GRASP_COMMAND_MIN: f64 = 0.5;
+
 /// A finger's collision shape as built: on `body`, for gripper joint
 /// `joint`, at pose `post` in that joint's child frame.
 #[derive(Clone, Copy, Debug)]
@@ -83,6 +89,9 @@ pub(crate) struct Gripper {
     /// Opening now, and the target opening, m.
     width: f64,
     target: f64,
+    /// The closing command the target opening came from, in [0, 1] (0
+    /// open, 1 closed).
+    command: f64,
     /// Opening the finger shapes were last placed at, m.
     placed: f64,
     grasp: Option<Grasp>,
@@ -98,8 +107,15 @@ impl Gripper {
     /// 1 closed; NaN keeps the last).
     pub(crate) fn set_target(&mut self, target: f64) {
         if target.is_finite() {
-            self.target = self.max_width * (1.0 - target.clamp(0.0, 1.0));
+            self.command = target.clamp(0.0, 1.0);
+            self.target = self.max_width * (1.0 - self.command);
         }
+    }
+
+    /// Whether the closing command is past its midpoint
+    /// ([`GRASP_COMMAND_MIN`]): only then may a grasp start.
+    fn closing_past_midpoint(&self) -> bool {
+        self.command > GRASP_COMMAND_MIN
     }
 
     /// The opening now, m.
@@ -137,6 +153,7 @@ impl Gripper {
     pub(crate) fn reset_open(&mut self) {
         self.width = self.max_width;
         self.target = self.max_width;
+        self.command = 0.0;
         self.placed = self.max_width;
         self.grasp = None;
         self.grasps = 0;
@@ -356,6 +373,7 @@ pub(crate) fn build_gripper(
         pad_z,
         width: max_width,
         target: max_width,
+        command: 0.0,
         placed: max_width,
         grasp: None,
         grasps: 0,
@@ -366,10 +384,12 @@ pub(crate) fn build_gripper(
 /// Whether the fingers of `g`, closing at the TCP pose `tcp`, bracket the
 /// box of half-extents `half` at pose `obj` (both base frame): a box face
 /// normal within [`GripperConfig::max_misalignment`] of the finger axis, the
-/// box between the fingers with both pads within
-/// [`GripperConfig::contact_tolerance`] of its faces, and the pads
-/// overlapping it by [`GripperConfig::min_pad_overlap`] along their width and
-/// length. Returns the box's extent between the pads (the held opening), m.
+/// box between the fingers with *both* pads touching its opposite faces —
+/// each pad's gap to the face it faces within
+/// [`GripperConfig::contact_tolerance`] and no more negative (penetrating)
+/// than [`GripperConfig::max_pad_penetration`] — and the pads overlapping it
+/// by [`GripperConfig::min_pad_overlap`] along their width and length.
+/// Returns the box's extent between the pads (the held opening), m.
 fn bracket(
     g: &Gripper,
     tcp: &Isometry3<f64>,
@@ -390,8 +410,9 @@ fn bracket(
     // Gaps between each pad and the face it faces (negative: penetrating).
     let gap_hi = w2 - (c.y + ey);
     let gap_lo = (c.y - ey) + w2;
-    let tol = g.config.contact_tolerance;
-    if gap_hi.max(gap_lo) > tol || c.y.abs() > w2 {
+    let touching =
+        |gap: f64| (-g.config.max_pad_penetration..=g.config.contact_tolerance).contains(&gap);
+    if !(touching(gap_hi) && touching(gap_lo)) {
         return None;
     }
     let overlap = |lo: f64, hi: f64, pad: [f64; 2]| hi.min(pad[1]) - lo.max(pad[0]);
@@ -403,6 +424,22 @@ fn bracket(
         return None;
     }
     Some(2.0 * ey)
+}
+
+/// The held opening if `g` may grasp the box (half-extents `half`, pose
+/// `obj`, base frame) now with its TCP at `tcp`: the closing command past
+/// its midpoint ([`GRASP_COMMAND_MIN`]) and the box [`bracket`]ed by both
+/// pads.
+fn grasp_check(
+    g: &Gripper,
+    tcp: &Isometry3<f64>,
+    obj: &Isometry3<f64>,
+    half: &Vector3<f64>,
+) -> Option<f64> {
+    if !g.closing_past_midpoint() {
+        return None;
+    }
+    bracket(g, tcp, obj, half)
 }
 
 /// Moves the finger shapes to opening `width`.
@@ -427,8 +464,9 @@ pub(crate) struct HandScene<'a> {
 
 /// One physics step of gripper `g` on `scene.hand` (which carries the finger
 /// shapes): release when the target opens past the held object, first-order
-/// finger motion, grasp detection among the objects while closing, finger
-/// shapes placed.
+/// finger motion, grasp detection among the objects while the fingers close
+/// under a command past its midpoint ([`grasp_check`]), finger shapes
+/// placed.
 pub(crate) fn step_gripper(g: &mut Gripper, world: &mut World, scene: &HandScene<'_>, dt: f64) {
     if let Some((object, width)) = g.slipping {
         // The fingers hold their opening and do not touch the slipping
@@ -454,7 +492,7 @@ pub(crate) fn step_gripper(g: &mut Gripper, world: &mut World, scene: &HandScene
             g.width = held.width;
         }
     }
-    if g.grasp.is_none() && move_fingers(g, dt) < 0.0 {
+    if g.grasp.is_none() && move_fingers(g, dt) < 0.0 && g.closing_past_midpoint() {
         try_grasp(g, bodies, impulse_joints, scene);
     }
     if (g.width - g.placed).abs() > 1e-7 {
@@ -480,9 +518,9 @@ fn move_fingers(g: &mut Gripper, dt: f64) -> f64 {
     step
 }
 
-/// Grasps the first object the closing fingers bracket: a fixed joint from
-/// the hand to the box where it is (contacts between them off), the opening
-/// set to the box's width.
+/// Grasps the first object the closing fingers bracket ([`grasp_check`]): a
+/// fixed joint from the hand to the box where it is (contacts between them
+/// off), the opening set to the box's width.
 fn try_grasp(
     g: &mut Gripper,
     bodies: &RigidBodySet,
@@ -499,7 +537,7 @@ fn try_grasp(
             continue;
         };
         let obj = niso(rb.position());
-        if let Some(width) = bracket(g, &tcp, &obj, &(spec.size * 0.5)) {
+        if let Some(width) = grasp_check(g, &tcp, &obj, &(spec.size * 0.5)) {
             let joint = FixedJointBuilder::new()
                 .local_frame1(rpose(&(hand_pose.inverse() * obj)))
                 .local_frame2(RPose::IDENTITY)
@@ -553,6 +591,7 @@ mod tests {
             pad_z: [-0.02, 0.0],
             width,
             target: width,
+            command: 1.0 - width / 0.08,
             placed: width,
             grasp: None,
             grasps: 0,
@@ -609,6 +648,89 @@ mod tests {
         // Off to the side along x by more than the pad width.
         let (obj, half) = cube_at(Vector3::new(0.035, 0.0, -0.01), UnitQuaternion::identity());
         assert!(bracket(&gripper(0.043), &tcp, &obj, &half).is_none());
+    }
+
+    /// The gripper of [`gripper`] under closing command `command`, its
+    /// fingers at `width`.
+    fn commanded(width: f64, command: f64) -> Gripper {
+        let mut g = gripper(width);
+        g.set_target(command);
+        g.width = width;
+        g
+    }
+
+    /// A `w`-wide (along the finger axis y) box, 4 cm along x and z, with
+    /// its centre `dy` off the fingers' midplane, 1 cm below the TCP.
+    fn slab(w: f64, dy: f64) -> (Isometry3<f64>, Vector3<f64>) {
+        (
+            Isometry3::translation(0.0, dy, -0.01),
+            Vector3::new(0.02, w / 2.0, 0.02),
+        )
+    }
+
+    #[test]
+    fn a_barely_closing_command_never_grasps_even_with_both_pads_touching() {
+        let tcp = Isometry3::identity();
+        // Both pads 0.5 mm from the faces of a 4 cm cube: they touch.
+        let (obj, half) = slab(0.04, 0.0);
+        assert!(bracket(&commanded(0.041, 1e-5), &tcp, &obj, &half).is_some());
+        for command in [0.0, 1e-5, 0.3, GRASP_COMMAND_MIN] {
+            let g = commanded(0.041, command);
+            assert!(grasp_check(&g, &tcp, &obj, &half).is_none(), "{command}");
+        }
+        // The case: a 10 cm slab in the open (8 cm) fingers.
+        let (obj, half) = slab(0.10, 0.0);
+        let g = commanded(0.08 * (1.0 - 1e-5), 1e-5);
+        assert!(grasp_check(&g, &tcp, &obj, &half).is_none());
+    }
+
+    #[test]
+    fn a_command_past_the_midpoint_with_both_pads_on_opposite_faces_grasps() {
+        let tcp = Isometry3::translation(0.4, 0.1, 0.3);
+        let (rel, half) = slab(0.04, 0.0);
+        let obj = tcp * rel;
+        // Pads 0.5 mm from the faces, command 0.6.
+        let held = grasp_check(&commanded(0.041, 0.6), &tcp, &obj, &half).unwrap();
+        assert!((held - 0.04).abs() < EPS, "{held}");
+        // Each pad 0.9 mm inside its face (within the 1 mm allowed).
+        let held = grasp_check(&commanded(0.0382, 0.6), &tcp, &obj, &half).unwrap();
+        assert!((held - 0.04).abs() < EPS, "{held}");
+    }
+
+    #[test]
+    fn a_pad_penetrating_the_box_beyond_the_allowance_is_refused() {
+        let tcp = Isometry3::identity();
+        let pen = GripperConfig::default().max_pad_penetration;
+        assert!((pen - 0.001).abs() < EPS);
+        let (obj, half) = slab(0.04, 0.0);
+        // Both pads 1.1 mm inside (opening 4 cm − 2.2 mm): refused.
+        let g = commanded(0.04 - 2.0 * (pen + 1e-4), 1.0);
+        assert!(grasp_check(&g, &tcp, &obj, &half).is_none());
+        // One pad on its face, the other 3 mm inside (box off-centre).
+        let (obj, half) = slab(0.04, -0.0015);
+        let g = commanded(0.037, 1.0);
+        assert!(bracket(&g, &tcp, &obj, &half).is_none());
+        // A box wider than the opening: both pads deep inside.
+        let (obj, half) = slab(0.10, 0.0);
+        assert!(grasp_check(&commanded(0.08, 1.0), &tcp, &obj, &half).is_none());
+    }
+
+    #[test]
+    fn one_sided_contact_is_refused() {
+        let tcp = Isometry3::identity();
+        // A 4 cm cube against the +y pad of a 6 cm opening: that pad
+        // touches (gap 0), the −y pad is 2 cm away.
+        let (obj, half) = slab(0.04, 0.01);
+        let g = commanded(0.06, 1.0);
+        assert!(grasp_check(&g, &tcp, &obj, &half).is_none());
+        // Its tolerance is what separates touching from not: the far pad
+        // at 2.5 mm is refused, at 1.5 mm accepted.
+        let tol = GripperConfig::default().contact_tolerance;
+        assert!((tol - 0.002).abs() < EPS);
+        let (obj, half) = slab(0.04, 0.00125);
+        assert!(grasp_check(&commanded(0.0425, 1.0), &tcp, &obj, &half).is_none());
+        let (obj, half) = slab(0.04, 0.00075);
+        assert!(grasp_check(&commanded(0.0415, 1.0), &tcp, &obj, &half).is_some());
     }
 
     #[test]

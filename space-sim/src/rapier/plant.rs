@@ -104,6 +104,11 @@ pub struct RapierPlant<const N: usize> {
     tcp: FrameRef,
     flange: FrameRef,
     boxes: Boxes,
+    /// The table's rigid body, if the scene has a table.
+    table: Option<RigidBodyHandle>,
+    /// Deepest penetration of an arm shape into the table or a fixture seen
+    /// in a physics step since the last reset, m (from rapier's contacts).
+    max_penetration: f64,
     object_names: Vec<String>,
     gripper: Option<Gripper>,
     table_excluded: Vec<usize>,
@@ -139,9 +144,7 @@ impl<const N: usize> RapierPlant<N> {
         let mut world = World::new();
         let arm = build::add_arm_bodies(&mut world, model, &unit, &reference)?;
         let colliders = build::add_arm_colliders(&mut world, model, &config, &arm, &reference);
-        if let Some(t) = &config.table {
-            add_table(&mut world, t);
-        }
+        let table = config.table.as_ref().map(|t| add_table(&mut world, t));
         let boxes = add_boxes(&mut world, &config);
         let gripper = build_gripper(
             model,
@@ -172,6 +175,8 @@ impl<const N: usize> RapierPlant<N> {
             flange: model.flange,
             object_names: config.objects.iter().map(|o| o.name.clone()).collect(),
             boxes,
+            table,
+            max_penetration: 0.0,
             gripper,
             table_excluded: colliders.table_excluded,
             skipped_meshes: colliders.skipped_meshes,
@@ -448,6 +453,109 @@ impl<const N: usize> RapierPlant<N> {
         out
     }
 
+    /// Whether rigid body `h` is the table or a fixture.
+    fn is_fixed_surface(&self, h: RigidBodyHandle) -> bool {
+        Some(h) == self.table || self.boxes.fixtures.contains(&h)
+    }
+
+    /// Whether rigid body `h` is a moving arm body (hand and fingers
+    /// included).
+    fn is_arm_link(&self, h: RigidBodyHandle) -> bool {
+        self.arm.links.contains(&h)
+    }
+
+    /// The deepest penetration of an arm shape into the table or a fixture
+    /// among rapier's contact points of the last step, m (0 when none
+    /// penetrates).
+    fn contact_penetration(&self) -> f64 {
+        let parent = |c| self.world.colliders.get(c).and_then(|c| c.parent());
+        let mut deepest = 0.0_f64;
+        for pair in self.world.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let (Some(a), Some(b)) = (parent(pair.collider1), parent(pair.collider2)) else {
+                continue;
+            };
+            let arm_on_fixed = (self.is_arm_link(a) && self.is_fixed_surface(b))
+                || (self.is_arm_link(b) && self.is_fixed_surface(a));
+            if !arm_on_fixed {
+                continue;
+            }
+            for m in pair.manifolds() {
+                for p in &m.points {
+                    deepest = deepest.max(-p.dist);
+                }
+            }
+        }
+        deepest
+    }
+
+    /// The deepest penetration of any arm shape that collides with the table
+    /// (the hand's and the fingers' included) into the table or a fixture at
+    /// the bodies' poses now, m (0 when none penetrates): exact geometry
+    /// (parry's contact query on the simulated collider poses; for the
+    /// floor, the depth of the shape's lowest point under it), independent
+    /// of rapier's contact points.
+    pub fn fixed_penetration(&self) -> f64 {
+        let colliders = &self.world.colliders;
+        let fixed: Vec<_> = colliders
+            .iter()
+            .filter(|(_, c)| c.parent().is_some_and(|h| self.is_fixed_surface(h)))
+            .collect();
+        let mut deepest = 0.0_f64;
+        for (_, c) in colliders.iter() {
+            let on_arm = c.parent().is_some_and(|h| self.is_arm_link(h));
+            if !on_arm {
+                continue;
+            }
+            for (_, f) in &fixed {
+                if !c.collision_groups().test(f.collision_groups()) {
+                    continue;
+                }
+                if f.shape().as_halfspace().is_some() {
+                    // The floor: a horizontal half-space; the depth of the
+                    // shape's lowest point below it.
+                    let floor = f.position().translation.z;
+                    deepest = deepest.max(floor - c.compute_aabb().mins.z);
+                    continue;
+                }
+                let hit = rapier3d::parry::query::contact(
+                    c.position(),
+                    c.shape(),
+                    f.position(),
+                    f.shape(),
+                    0.0,
+                );
+                if let Ok(Some(hit)) = hit {
+                    deepest = deepest.max(-hit.dist);
+                }
+            }
+        }
+        deepest
+    }
+
+    /// The deepest penetration of an arm shape into the table or a fixture
+    /// seen in any physics step since the last reset, m (from rapier's
+    /// contact points after each step; see
+    /// [`RapierPlant::fixed_penetration`] for the exact geometry now).
+    pub fn max_penetration(&self) -> f64 {
+        self.max_penetration
+    }
+
+    /// The lowest point of the shapes on the body carrying the hand and the
+    /// fingers, z in the base frame, m (`None` without shapes there): the
+    /// bottom of their axis-aligned bounding boxes.
+    pub fn hand_lowest_z(&self) -> Option<f64> {
+        let h = self.arm.links[self.tcp.body.checked_sub(1)?];
+        let rb = self.world.bodies.get(h)?;
+        rb.colliders()
+            .iter()
+            .filter_map(|c| self.world.colliders.get(*c))
+            .map(|c| c.compute_aabb().mins.z)
+            .reduce(f64::min)
+    }
+
     fn multibody(&self) -> Option<&Multibody> {
         self.world
             .multibody_joints
@@ -672,6 +780,7 @@ impl<const N: usize> JointPlant<N> for RapierPlant<N> {
         self.world
             .step(&mut self.pipeline, self.gravity, &self.params);
         self.state.time += self.config.dt;
+        self.max_penetration = self.max_penetration.max(self.contact_penetration());
         self.read_state();
         self.check_diverged()
     }
@@ -690,6 +799,7 @@ impl<const N: usize> JointPlant<N> for RapierPlant<N> {
         }
         self.apply_payload();
         self.state.time = 0.0;
+        self.max_penetration = 0.0;
         self.applied = SVector::zeros();
         self.read_state();
         self.state.qd = SVector::zeros();

@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Vector3};
 use rapier3d::dynamics::{
     CCDSolver, CoefficientCombineRule, ImpulseJointSet, IntegrationParameters, IslandManager,
     MultibodyJointSet, RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SoftBodySet,
+    SpringCoefficients,
 };
 use rapier3d::geometry::{
     BroadPhaseBvh, ColliderBuilder, ColliderHandle, ColliderSet, Group, InteractionGroups,
@@ -147,13 +148,26 @@ pub(crate) fn table_shape(t: &TableConfig) -> SharedShape {
     SharedShape::cuboid(t.size.x / 2.0, t.size.y / 2.0, t.size.z / 2.0)
 }
 
-/// Adds the table of `t` to `world`.
+/// Adds the table of `t` to `world`: the table top box and, on the same
+/// fixed body, the floor (a half-space [`TableConfig::floor_below`] under the
+/// top; the table's first collider is the top, its second the floor).
 pub(crate) fn add_table(world: &mut World, t: &TableConfig) -> RigidBodyHandle {
     let table = world
         .bodies
         .insert(RigidBodyBuilder::fixed().pose(rpose(&t.pose())));
     world.colliders.insert_with_parent(
         ColliderBuilder::new(table_shape(t))
+            .friction(t.friction)
+            .collision_groups(table_groups()),
+        table,
+        &mut world.bodies,
+    );
+    // The floor in the table body's frame (its centre is half the
+    // thickness under the top).
+    let floor_z = t.size.z / 2.0 - t.floor_below;
+    world.colliders.insert_with_parent(
+        ColliderBuilder::new(SharedShape::halfspace(RVector::Z))
+            .position(rpose(&Isometry3::translation(0.0, 0.0, floor_z)))
             .friction(t.friction)
             .collision_groups(table_groups()),
         table,
@@ -263,6 +277,9 @@ pub(crate) fn integration_parameters(config: &RapierPlantConfig) -> IntegrationP
         num_internal_pgs_iterations: config.solver_iterations,
         ..IntegrationParameters::default()
     };
+    let softness = SpringCoefficients::new(config.contact_frequency, config.contact_damping_ratio);
+    params.contact_softness = softness;
+    params.static_contact_softness = softness;
     params.max_ccd_substeps = usize::from(config.ccd);
     params.contact_recycling = config.contact_recycle_distance > 0.0;
     params.normalized_contact_recycle_distance = config.contact_recycle_distance;
