@@ -238,6 +238,7 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
             grasp_since: None,
             slipped: false,
         };
+        arm.reseed(config.seed);
         arm.reset(q0)?;
         Ok(arm)
     }

@@ -216,8 +216,9 @@ impl std::str::FromStr for UnitPreset {
 /// The documented unit-to-unit spread ([`HardwareUnit::sample`]): unit 2
 /// and the default fleet are drawn with it. Calibrated on the paper's FR3
 /// unit-1 → unit-2 command replay (32.6 mm; 26.6 mm simulated, space-sim
-/// README "Physics calibration"): friction σ_log 0.6, feedback gains and
-/// link masses ±10 % at 1σ, joint offsets 6 mrad at 1σ, up to 6 ms latency.
+/// README "Physics calibration"): friction σ_log 0.6, feedback gains ±10 %
+/// and link masses ±2 % at 1σ, joint offsets 6 mrad at 1σ, up to 6 ms
+/// latency.
 pub const FLEET_SPREAD: f64 = 0.6;
 
 /// The seed unit 2 is drawn with (fixed before any measurement).
@@ -291,8 +292,9 @@ impl HardwareUnit {
     /// A random unit of the same model as `base` (the unit-to-unit
     /// distribution; `spread` scales it, [`FLEET_SPREAD`] is the
     /// documented one): each joint's friction scaled by a log-normal factor
-    /// (σ = `spread`); each feedback gain and link mass scale multiplied by
-    /// `1 + N(0, spread/6)`, clamped to [0.7, 1.3]; a joint offset
+    /// (σ = `spread`); each feedback gain multiplied by `1 + N(0, spread/6)`
+    /// and each link mass scale by `1 + N(0, spread/30)` (cabling and tools
+    /// add grams, not kilograms), both clamped to [0.7, 1.3]; a joint offset
     /// `N(0, spread/100)` rad per joint; a
     /// latency uniform in [0, spread/100] s added to the base's. Deterministic
     /// for the `rng` state.
@@ -304,7 +306,12 @@ impl HardwareUnit {
         } else {
             0.0
         };
-        let (n, n6, off) = (normal(spread), normal(spread / 6.0), normal(spread / 100.0));
+        let (n, n6, n30, off) = (
+            normal(spread),
+            normal(spread / 6.0),
+            normal(spread / 30.0),
+            normal(spread / 100.0),
+        );
         let dof = base
             .coulomb_friction
             .len()
@@ -322,7 +329,7 @@ impl HardwareUnit {
             .map(|i| (at(&base.feedback_gain, i, 1.0) * (1.0 + n6.sample(rng))).clamp(0.7, 1.3))
             .collect();
         unit.mass_scale = (0..dof)
-            .map(|i| (at(&base.mass_scale, i, 1.0) * (1.0 + n6.sample(rng))).clamp(0.7, 1.3))
+            .map(|i| (at(&base.mass_scale, i, 1.0) * (1.0 + n30.sample(rng))).clamp(0.7, 1.3))
             .collect();
         unit.joint_offset = (0..dof)
             .map(|i| at(&base.joint_offset, i, 0.0) + off.sample(rng))

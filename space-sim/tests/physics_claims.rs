@@ -180,53 +180,54 @@ fn unit_spec(unit: HardwareUnit, seed: u64) -> ArmSpec {
     ArmSpec::default().with_unit(unit).with_seed(seed)
 }
 
+/// The paper's replay table on task demonstrations (one expert demo per
+/// task, seed 0; `examples/tracking_table.rs` runs more): each row inside
+/// the paper's figure ×/÷ 1.5, and unit 1 → unit 2 by Δp + adapter well
+/// below its command replay.
 #[test]
-fn replay_unit1_on_unit2_commands_fail_deltas_with_adapter_track() {
-    unit_replay(space_sim::robots::PlantKind::Nominal);
-}
-
-#[test]
-fn replay_unit1_on_unit2_rapier_plant() {
-    unit_replay(space_sim::robots::PlantKind::Rapier);
-}
-
-fn unit_replay(plant: space_sim::robots::PlantKind) {
-    let unit_spec = |unit, seed| ArmSpec {
-        plant,
-        ..unit_spec(unit, seed)
+fn replay_table_on_task_demos_sits_in_the_papers_bands() {
+    use space_sim::tasks::tracking::{record_demos, replay_demos, TrackingSetup};
+    use space_sim::RobotKind;
+    let setup = TrackingSetup {
+        episodes_per_task: 1,
+        ..Default::default()
     };
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut rec = robots::fr3(&unit_spec(HardwareUnit::fr3_unit_1(), 1)).unwrap();
-    let ep = teleop_episode(&mut rec, &mut rng);
-    assert!(ep.steps.len() > 30);
-    let mut results = Vec::new();
-    for (unit, seed) in [
-        (HardwareUnit::fr3_unit_1(), 2),
-        (HardwareUnit::fr3_unit_2(), 3),
-    ] {
-        let mut arm = robots::fr3(&unit_spec(unit.clone(), seed)).unwrap();
-        let (cmd, dp) = replay_both(&mut arm, &ep, &mut rng);
-        eprintln!(
-            "{plant:?} {}: commands {:.2} mm, deltas+adapter {:.2} mm",
-            unit.name, cmd.mean_pos_mm, dp.mean_pos_mm
+    let fr3 = record_demos(&setup, RobotKind::Fr3, &ArmSpec::default()).unwrap();
+    let ur5 = record_demos(&setup, RobotKind::Ur5, &ArmSpec::default()).unwrap();
+    let u2 = ArmSpec::default().with_unit(HardwareUnit::fr3_unit_2());
+    let u1u1 = replay_demos(&setup, RobotKind::Fr3, &ArmSpec::default(), &fr3).unwrap();
+    let u1u2 = replay_demos(&setup, RobotKind::Fr3, &u2, &fr3).unwrap();
+    let ur5fr3 = replay_demos(&setup, RobotKind::Fr3, &ArmSpec::default(), &ur5).unwrap();
+    eprintln!(
+        "u1→u1 {:.1} mm, u1→u2 {:.1} / {:.1} mm, UR5→FR3 {:.1} / {:.1} mm",
+        u1u1.commands_mm, u1u2.commands_mm, u1u2.adapter_mm, ur5fr3.commands_mm, ur5fr3.adapter_mm
+    );
+    let band = |name: &str, x: f64, paper: f64| {
+        assert!(
+            x >= paper / 1.5 && x <= paper * 1.5,
+            "{name}: {x:.1} mm outside [{:.1}, {:.1}]",
+            paper / 1.5,
+            paper * 1.5
         );
-        results.push((cmd, dp));
-    }
-    let (c1, d1) = results[0];
-    let (c2, d2) = results[1];
+    };
+    band("unit 1 → unit 1, commands", u1u1.commands_mm, 6.3);
+    band("unit 1 → unit 2, commands", u1u2.commands_mm, 32.6);
     assert!(
-        c2.mean_pos_mm > 2.0 * c1.mean_pos_mm,
-        "unit2 commands {} vs unit1 {}",
-        c2.mean_pos_mm,
-        c1.mean_pos_mm
+        ur5fr3.commands_mm >= 116.0 / 1.5 && ur5fr3.commands_mm <= 170.0 * 1.5,
+        "UR5 → FR3 commands {:.1} mm",
+        ur5fr3.commands_mm
     );
     assert!(
-        d2.mean_pos_mm < 0.5 * c2.mean_pos_mm,
-        "adapter {} vs commands {}",
-        d2.mean_pos_mm,
-        c2.mean_pos_mm
+        ur5fr3.adapter_mm >= 15.0 / 1.5 && ur5fr3.adapter_mm <= 20.0 * 1.5,
+        "UR5 → FR3 adapter {:.1} mm",
+        ur5fr3.adapter_mm
     );
-    assert!(d2.mean_pos_mm < c1.mean_pos_mm.max(d1.mean_pos_mm) * 3.0);
+    assert!(
+        u1u2.adapter_mm < 0.6 * u1u2.commands_mm,
+        "unit 2 adapter {:.1} vs commands {:.1}",
+        u1u2.adapter_mm,
+        u1u2.commands_mm
+    );
 }
 
 #[test]

@@ -373,10 +373,12 @@ fn coulomb_friction_holds_small_torques<const N: usize>(arm: &Arm<N>) {
     assert!(moved[1] > 1e-3, "friction did not yield: {}", moved[1]);
 }
 
-/// Commands are clipped to the effort limits, then scaled by the unit's gain.
+/// Commands are clipped to the effort limits and served as asked: a unit's
+/// feedback-gain tolerance never scales the plant's torque (it acts on the
+/// controller's feedback in `SimArm`).
 fn torque_limit_and_gain<const N: usize>(arm: &Arm<N>) {
     let unit = HardwareUnit {
-        torque_gain: (0..N).map(|i| 0.9 + 0.01 * i as f64).collect(),
+        feedback_gain: (0..N).map(|i| 0.9 + 0.01 * i as f64).collect(),
         ..HardwareUnit::ideal()
     };
     let mut p = plant(arm, unit.clone(), RapierPlantConfig::default());
@@ -384,7 +386,7 @@ fn torque_limit_and_gain<const N: usize>(arm: &Arm<N>) {
     p.step(&tau).unwrap();
     for i in 0..N {
         let effort = arm.model.joints[i].limits.effort;
-        let expect = tau[i].clamp(-effort, effort) * unit.gain(i);
+        let expect = tau[i].clamp(-effort, effort);
         assert!((p.applied_torque()[i] - expect).abs() < 1e-12, "joint {i}");
     }
 }

@@ -96,9 +96,13 @@
 //! [`JointPlant::gripper_width`](crate::plant::JointPlant::gripper_width)
 //! reports the simulated opening.
 //!
-//! A **grasp** happens while closing, when the fingers bracket a box: one of its
+//! A **grasp** starts only while the fingers close under a target past the
+//! midpoint (> 0.5), when they bracket a box from opposite sides: one of its
 //! face normals within [`GripperConfig::max_misalignment`] of the finger axis,
-//! both pads within [`GripperConfig::contact_tolerance`] of its faces, and the
+//! both pads touching its faces (gap at most
+//! [`GripperConfig::contact_tolerance`], penetration at most
+//! [`GripperConfig::max_pad_penetration`]: a pad deeper inside is cutting
+//! through the box, not holding it), and the
 //! pads overlapping it along their width and length (by
 //! [`GripperConfig::min_pad_overlap`]; closing above a box, or beside it, grasps
 //! nothing). Then a rapier *fixed impulse joint* is created between the hand's
@@ -111,6 +115,14 @@
 //! the joint; the box falls. Nothing is teleported and nothing is carried
 //! kinematically. [`RapierPlant::grasped_object`] and
 //! [`RapierPlant::grasp_count`] report it.
+//!
+//! **Contacts** are stiff: rapier's contact softness is set by
+//! [`RapierPlantConfig::contact_frequency`] (500 Hz, damping ratio
+//! [`RapierPlantConfig::contact_damping_ratio`] 1), so a 100 g box pressed at
+//! the command clip sinks at most a few millimetres into the table, and no TCP
+//! or finger penetrates a fixed surface by more than 5 mm
+//! (`tests/contacts_hold.rs`). A floor [`TableConfig::floor_below`] under the
+//! table catches anything that leaves it, so no object leaves the world.
 //!
 //! The hardware unit's sensor noise and latency are *not* applied here: the
 //! plant's readings are exact, the sensor layer adds noise and delay.

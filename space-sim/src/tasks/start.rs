@@ -74,7 +74,7 @@ pub fn in_start_box(pose: &Pose, tol: f64, tol_rad: f64) -> bool {
     let inside = (0..3).all(|i| (pose.position[i] - c[i]).abs() <= h[i] + tol);
     let z = pose.rotation * Vector3::z();
     let x = pose.rotation * Vector3::x();
-    let down = z.z < -(tol_rad.cos());
+    let down = -z.z >= tol_rad.cos() - 1e-12;
     let yaw = x.y.atan2(x.x);
     inside && down && yaw.abs() <= START_HALF_YAW + tol_rad
 }
