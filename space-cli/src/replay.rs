@@ -1,6 +1,8 @@
-//! `space replay`: the replay tracking test. Record teleoperated episodes on
-//! one robot/unit, then replay them on another by their commands and by their
-//! state deltas through a freshly calibrated adapter.
+//! `space replay`: the replay tracking test. Record expert task demos (the
+//! paper's protocol, default) or teleoperated waypoint episodes on one
+//! robot/unit, then replay them on another from each episode's start pose by
+//! their commands and by their state deltas through a freshly calibrated
+//! adapter (`space_sim::tasks::tracking`).
 
 use crate::flags;
 use crate::output::{spinner, write_results};
@@ -31,7 +33,12 @@ pub struct ReplayArgs {
     /// Replay these recorded episodes (MCAP) instead of recording new ones.
     #[arg(long)]
     dataset: Option<PathBuf>,
-    #[arg(long, default_value_t = 5, help = flags::help("Episodes to record", &EPISODES))]
+    /// What to record: `tasks` (expert demos of every task from the shared
+    /// start box; --episodes per task) or `teleop` (random waypoints from home).
+    #[arg(long, default_value = "tasks", value_parser = ["tasks", "teleop"])]
+    source: String,
+    #[arg(long, default_value_t = 2,
+          help = flags::help("Episodes to record (per task with --source tasks)", &EPISODES))]
     episodes: usize,
     #[arg(long, default_value_t = 5,
           help = flags::help("Waypoints per recorded episode", &WAYPOINTS))]
@@ -56,7 +63,7 @@ struct ReplayResults<'a> {
 }
 
 /// Valid numbers of recorded teleoperation episodes.
-const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 1000);
+const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 100);
 /// Valid numbers of waypoints per episode (drawn up front).
 const WAYPOINTS: RangeSpec<usize> = RangeSpec::new(1, 1000);
 
@@ -110,9 +117,90 @@ impl FromArg {
     }
 }
 
+/// `space replay --source tasks`: task demos recorded (or read) and
+/// replayed through `space_sim::tasks::tracking`.
+fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec) -> Result<()> {
+    use space_sim::tasks::tracking::{record_demos, replay_demos, TrackingSetup};
+    let setup = TrackingSetup {
+        episodes_per_task: args.episodes,
+        seed: args.seed,
+        ..Default::default()
+    };
+    let demos = match &args.dataset {
+        Some(path) => read_episodes(path)?,
+        None => {
+            let (src_robot, src_unit) = args.from.resolve();
+            let pb = spinner(0, "recording task demos");
+            let src = space_sim::robots::ArmSpec {
+                plant: space_sim::robots::PlantKind::Rapier,
+                ..Default::default()
+            }
+            .with_unit(src_unit);
+            let eps = record_demos(&setup, src_robot, &src)?;
+            pb.finish_and_clear();
+            write_episodes(args.out.join("recorded.mcap"), &eps)?;
+            eps
+        }
+    };
+    if demos.is_empty() {
+        usage!("the dataset holds no episodes");
+    }
+    let pb = spinner(0, "calibrating and replaying");
+    let row = replay_demos(&setup, robot, spec, &demos)?;
+    pb.finish_and_clear();
+    #[derive(Serialize)]
+    struct TaskReplay<'a> {
+        args: &'a ReplayArgs,
+        mean_commands_mm: f64,
+        mean_deltas_adapter_mm: f64,
+        episodes: &'a [(space_sim::tasks::TaskKind, f64, f64)],
+    }
+    let report = TaskReplay {
+        args,
+        mean_commands_mm: row.commands_mm,
+        mean_deltas_adapter_mm: row.adapter_mm,
+        episodes: &row.per_episode,
+    };
+    if write_results(&args.out, &report, args.json)?.is_some() {
+        println!(
+            "Replay of {} task demo(s) from {} on {}:",
+            row.per_episode.len(),
+            args.dataset
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| args.from.to_string()),
+            args.robot.robot,
+        );
+        println!("| task | commands: mean pos err (mm) | Δp + adapter (mm) |");
+        println!("|---|---|---|");
+        for (task, c, a) in &row.per_episode {
+            println!("| {task} | {c:.1} | {a:.1} |");
+        }
+        println!(
+            "mean: commands {:.1} mm, Δp + adapter {:.1} mm. Wrote {}/results.json",
+            row.commands_mm,
+            row.adapter_mm,
+            args.out.display()
+        );
+    }
+    Ok(())
+}
+
 /// Run `space replay`.
 pub fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
+    if args.source == "tasks" {
+        if args.dataset.is_none() {
+            flags::check("--episodes", &EPISODES, args.episodes)?;
+        }
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+        let spec = space_sim::robots::ArmSpec {
+            plant: space_sim::robots::PlantKind::Rapier,
+            ..spec
+        };
+        return run_tasks(args, robot, &spec);
+    }
     if args.dataset.is_none() {
         flags::check("--episodes", &EPISODES, args.episodes)?;
         flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;

@@ -3,7 +3,8 @@
 //! limits are ≈ 1.5 × the FR3 median (docs/conventions.md, "Time limits and success").
 //!
 //! `cargo run --release -p space-sim --example task_success -- [N] [sources] [tasks] [eval]`
-//! with `sources` a comma list of `fr3`, `ur5`, `hand`, `fr3-530g`, `fr3-fleet`
+//! with `sources` a comma list of `fr3`, `ur5`, `hand`, `fr3-unit2`, `fr3-30hz`,
+//! `fr3-530g`, `fr3-fleet`
 //! (default `fr3,ur5`), `tasks` a comma list of task names (default all),
 //! and `eval` to use the evaluation layouts instead of random ones.
 
@@ -123,6 +124,22 @@ fn main() {
                         &mut row,
                     )
                 }
+                "fr3-unit2" => run(
+                    &mut TaskEnv::fr3(
+                        task,
+                        &ArmSpec::default().with_unit(HardwareUnit::fr3_unit_2()),
+                    )
+                    .unwrap(),
+                    0..n,
+                    eval,
+                    &mut row,
+                ),
+                "fr3-30hz" => run(
+                    &mut TaskEnv::fr3(task, &ArmSpec::default().with_rate_hz(30.0)).unwrap(),
+                    0..n,
+                    eval,
+                    &mut row,
+                ),
                 "fr3-fleet" => {
                     let units = Fleet::default().units(&HardwareUnit::fr3_unit_1());
                     for (i, u) in units.iter().enumerate().take(n as usize) {

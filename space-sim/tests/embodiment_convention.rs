@@ -32,7 +32,10 @@ fn every_embodiment_starts_at_the_layouts_start_in_one_tcp_frame() {
                 assert_eq!(start, eval_start(i), "fixed per evaluation layout");
                 // Measured TCP: sensor noise 0.05 mm, joint offsets none on unit 1.
                 let (dp, dr) = dist(&env.tcp_to_base(), &start);
-                assert!(dp < 5e-4 && dr < 2e-3, "{robot} {kind} {i}: {dp} m {dr} rad");
+                assert!(
+                    dp < 5e-4 && dr < 2e-3,
+                    "{robot} {kind} {i}: {dp} m {dr} rad"
+                );
             }
             env.reset_random(7).unwrap();
             let start = env.layout().start;
@@ -96,7 +99,10 @@ fn the_ur5_tracks_1_cm_and_4_cm_steps_per_tick() {
         for axis in 0..3 {
             let a = alpha_ur5(step, axis);
             // Measured 0.96–1.08 (servoj-style streaming overshoots a little).
-            assert!((0.85..=1.15).contains(&a), "step {step} axis {axis}: α {a:.3}");
+            assert!(
+                (0.85..=1.15).contains(&a),
+                "step {step} axis {axis}: α {a:.3}"
+            );
         }
     }
 }
@@ -117,7 +123,11 @@ fn unit_2_holds_still_under_gravity() {
     }
     let p1 = arm.true_tcp().position;
     let sag = (p1 - p0).norm();
-    assert!(sag < 5e-3, "unit 2 sags {:.2} mm in the first second", sag * 1e3);
+    assert!(
+        sag < 5e-3,
+        "unit 2 sags {:.2} mm in the first second",
+        sag * 1e3
+    );
     for _ in 0..15 {
         arm.step(&Vec6::zeros(), 0.0).unwrap();
     }
@@ -146,7 +156,9 @@ fn runs_on_one_unit_differ_by_seed_and_repeat_bit_for_bit() {
     let a = run(1);
     let b = run(1);
     let bits = |v: &[Vector3<f64>]| -> Vec<u64> {
-        v.iter().flat_map(|p| p.iter().map(|x| x.to_bits())).collect()
+        v.iter()
+            .flat_map(|p| p.iter().map(|x| x.to_bits()))
+            .collect()
     };
     assert_eq!(bits(&a), bits(&b));
     let c = run(2);
@@ -157,7 +169,10 @@ fn runs_on_one_unit_differ_by_seed_and_repeat_bit_for_bit() {
         .fold(0.0, f64::max);
     // Sensor noise alone is 0.05 mm; friction, tick jitter and posture
     // make runs differ by about a millimetre, not by centimetres.
-    assert!(spread > 2e-4 && spread < 0.02, "run-to-run spread {spread} m");
+    assert!(
+        spread > 2e-4 && spread < 0.02,
+        "run-to-run spread {spread} m"
+    );
     // The ideal unit has no run-to-run variation beyond (zero) noise.
     let ideal = |seed| {
         let spec = ArmSpec::default()
@@ -166,7 +181,10 @@ fn runs_on_one_unit_differ_by_seed_and_repeat_bit_for_bit() {
         let mut arm = robots::fr3(&spec).unwrap();
         arm.reseed(seed);
         arm.reset_to(&nominal_start()).unwrap();
-        arm.step(&Vec6::from_element(0.01), 0.0).unwrap().tcp_to_base.position
+        arm.step(&Vec6::from_element(0.01), 0.0)
+            .unwrap()
+            .tcp_to_base
+            .position
     };
     assert_eq!(ideal(1), ideal(2));
 }

@@ -180,18 +180,15 @@ fn unit_spec(unit: HardwareUnit, seed: u64) -> ArmSpec {
     ArmSpec::default().with_unit(unit).with_seed(seed)
 }
 
-/// The paper's replay table on task demonstrations (one expert demo per
-/// task, seed 0; `examples/tracking_table.rs` runs more): each row inside
+/// The paper's replay table on task demonstrations (two expert demos per
+/// task, seed 0, as `examples/tracking_table.rs`): each row inside
 /// the paper's figure ×/÷ 1.5, and unit 1 → unit 2 by Δp + adapter well
 /// below its command replay.
 #[test]
 fn replay_table_on_task_demos_sits_in_the_papers_bands() {
     use space_sim::tasks::tracking::{record_demos, replay_demos, TrackingSetup};
     use space_sim::RobotKind;
-    let setup = TrackingSetup {
-        episodes_per_task: 1,
-        ..Default::default()
-    };
+    let setup = TrackingSetup::default();
     let fr3 = record_demos(&setup, RobotKind::Fr3, &ArmSpec::default()).unwrap();
     let ur5 = record_demos(&setup, RobotKind::Ur5, &ArmSpec::default()).unwrap();
     let u2 = ArmSpec::default().with_unit(HardwareUnit::fr3_unit_2());

@@ -11,6 +11,8 @@ use serde::{Deserialize, Serialize};
 use space_core::calib::{CalibParams, CalibPattern};
 use space_core::Pose;
 use space_sim::robots::{ArmSpec, PlantKind};
+use space_sim::tasks::tracking::{record_demos, replay_demos, TrackingSetup};
+use space_sim::tasks::TaskKind;
 use space_sim::{AnyArm, HardwareUnit, RobotKind};
 
 /// `n` teleop episodes from the unit-1 preset of `robot`, 5 waypoints each.
@@ -60,29 +62,30 @@ struct Replays {
     u1_on_u2: (f64, f64),
 }
 
+/// Demos per task for `n` replay episodes in all (at least one per task).
+fn per_task(n: usize) -> usize {
+    n.div_ceil(TaskKind::ALL.len()).max(1)
+}
+
 fn replays(r: &Runner, n: usize) -> Result<Replays> {
     let cached = r
         .cache()
-        .load::<Replays>("replay.json")
+        .load::<Replays>("replay-tasks.json")
         .filter(|c| c.n == n && c.seed == r.seed());
     if let Some(c) = cached {
         return Ok(c);
     }
-    r.status("recording and replaying teleop episodes");
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(r.seed());
-    let ur5 = teleop(r, RobotKind::Ur5, n, &mut rng)?;
-    let fr3 = teleop(r, RobotKind::Fr3, n, &mut rng)?;
-    let calib = CalibParams::default();
-    let mut on = |unit: HardwareUnit, eps: &[_]| -> Result<(f64, f64)> {
-        let (res, _) = replay_on(
-            RobotKind::Fr3,
-            &target(r, unit),
-            eps,
-            &calib,
-            &mut rng,
-            &|| {},
-        )?;
-        Ok(avg(&res))
+    r.status("recording task demos and replaying them");
+    let setup = TrackingSetup {
+        episodes_per_task: per_task(n),
+        seed: r.seed(),
+        ..Default::default()
+    };
+    let ur5 = record_demos(&setup, RobotKind::Ur5, &ArmSpec::default())?;
+    let fr3 = record_demos(&setup, RobotKind::Fr3, &ArmSpec::default())?;
+    let on = |unit: HardwareUnit, eps: &[_]| -> Result<(f64, f64)> {
+        let row = replay_demos(&setup, RobotKind::Fr3, &target(r, unit), eps)?;
+        Ok((row.commands_mm, row.adapter_mm))
     };
     let c = Replays {
         n,
@@ -91,17 +94,19 @@ fn replays(r: &Runner, n: usize) -> Result<Replays> {
         u1_on_u1: on(HardwareUnit::fr3_unit_1(), &fr3)?,
         u1_on_u2: on(HardwareUnit::fr3_unit_2(), &fr3)?,
     };
-    r.cache().store("replay.json", &c)?;
+    r.cache().store("replay-tasks.json", &c)?;
     Ok(c)
 }
 
 pub(super) fn replay(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     let n = r.preset().replay_episodes;
     let mut m = Measured::new(format!(
-        "{n} teleoperated waypoint episodes per source, replayed from the home pose on the \
-         target by their commands (open loop) and by their state deltas through an adapter \
-         calibrated on the target (M × K = 10 × 50, LMS μ = 0.2). Error: mean TCP position \
-         error relative to the start."
+        "{} expert task demos per source ({} per task, training layouts), replayed on the \
+         target from each episode's start pose by their commands (open loop) and by their \
+         state deltas through an adapter calibrated on the target (M × K = 10 × 50, LMS \
+         μ = 0.2). Error: mean TCP position error relative to the start.",
+        per_task(n) * TaskKind::ALL.len(),
+        per_task(n)
     ));
     let c = replays(r, n)?;
     m.set_value("ur5_on_fr3_commands", c.ur5_on_fr3.0);
