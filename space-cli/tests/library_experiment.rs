@@ -33,7 +33,7 @@ fn one_experiment_runs_from_the_library_and_reruns_from_its_cache() {
         let svg = std::fs::read_to_string(dir.path().join(p)).unwrap();
         assert!(svg.starts_with("<svg"), "{p}");
     }
-    assert!(dir.path().join("cache/replay.json").exists());
+    assert!(dir.path().join("cache/replay-tasks.json").exists());
 
     // A second run is served by the cache and gives the same numbers.
     let t = std::time::Instant::now();
