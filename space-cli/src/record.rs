@@ -179,6 +179,8 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
         threads,
         ..Default::default()
     };
+    // The hand-held source records at the policy rate asked for too.
+    config.hand.control_rate_hz = config.arm.config.control_rate_hz;
     config.check().map_err(|e| flags::usage(e, &flag_names))?;
     config.fleet = args.fleet.map(|_| fleet);
     // Shard k keeps episodes [start, end) and draws its attempts from a

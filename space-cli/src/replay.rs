@@ -41,7 +41,7 @@ pub struct ReplayArgs {
           help = flags::help("Episodes to record (per task with --source tasks)", &EPISODES))]
     episodes: usize,
     #[arg(long, default_value_t = 5,
-          help = flags::help("Waypoints per recorded episode", &WAYPOINTS))]
+          help = flags::help("Waypoints per recorded episode (--source teleop)", &WAYPOINTS))]
     waypoints: usize,
     /// Seed (waypoints, calibration, sensor noise).
     #[arg(long, default_value_t = 0)]
@@ -189,10 +189,11 @@ fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec)
 /// Run `space replay`.
 pub fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
+    if args.dataset.is_none() {
+        flags::check("--episodes", &EPISODES, args.episodes)?;
+        flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;
+    }
     if args.source == "tasks" {
-        if args.dataset.is_none() {
-            flags::check("--episodes", &EPISODES, args.episodes)?;
-        }
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
         let spec = space_sim::robots::ArmSpec {
@@ -200,10 +201,6 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
             ..spec
         };
         return run_tasks(args, robot, &spec);
-    }
-    if args.dataset.is_none() {
-        flags::check("--episodes", &EPISODES, args.episodes)?;
-        flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;
     }
     let from = args.from.resolve();
     std::fs::create_dir_all(&args.out)

@@ -238,6 +238,15 @@ fn train_with_no_flags_uses_the_sample_dataset() {
 }
 
 #[test]
+fn the_hand_held_source_records_at_the_rate_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    record(dir.path(), "1", &["--robot", "hand", "--rate-hz", "30"]);
+    let eps = space_core::dataset::read_episodes(dir.path().join("episodes.mcap")).unwrap();
+    assert_eq!(eps[0].meta.robot, "hand_held_gripper");
+    assert_eq!(eps[0].meta.control_rate_hz, 30.0);
+}
+
+#[test]
 fn nonsense_flags_are_one_line_usage_errors() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("nothing");

@@ -1,7 +1,8 @@
 //! `space reproduce --smoke` (all thirteen experiments, seed 0, 2 worker
 //! threads) gives exactly the numbers, claims and table rows of
-//! `golden/reproduce-smoke.json`, made on the code before the library
-//! refactor. Training runs `gemm` with runtime SIMD dispatch, so trained
+//! `golden/reproduce-smoke.json` (made before the library refactor and
+//! regenerated deliberately when issue 13 changed the simulator's physics;
+//! its `made_with` says so). Training runs `gemm` with runtime SIMD dispatch, so trained
 //! policies may differ on a CPU with other SIMD features: there only the
 //! experiments that train nothing are compared (and the test says so).
 
@@ -28,7 +29,7 @@ fn cpu_features() -> String {
 }
 
 #[test]
-fn reproduce_smoke_matches_the_pre_refactor_golden_file() {
+fn reproduce_smoke_matches_the_golden_file() {
     let golden: serde_json::Value =
         serde_json::from_str(include_str!("golden/reproduce-smoke.json")).unwrap();
     let dir = tempfile::tempdir().unwrap();

@@ -28,6 +28,8 @@ fn replay_ur5_on_fr3_adapter_beats_commands() {
     let v = run_json(
         &[
             "replay",
+            "--source",
+            "teleop",
             "--plant",
             "nominal",
             "--from",
@@ -43,12 +45,42 @@ fn replay_ur5_on_fr3_adapter_beats_commands() {
     assert!(dir.path().join("recorded.mcap").exists());
     // The recorded file replays again from --dataset.
     ok(space()
-        .args(["replay", "--plant", "nominal", "--json", "--dataset"])
+        .args([
+            "replay",
+            "--source",
+            "teleop",
+            "--plant",
+            "nominal",
+            "--json",
+            "--dataset",
+        ])
         .arg(dir.path().join("recorded.mcap"))
         .arg("--out")
         .arg(dir.path().join("again"))
         .output()
         .unwrap());
+}
+
+/// The paper's protocol: expert task demos (one per task) recorded on the
+/// UR5, replayed on the FR3 from each episode's start pose.
+#[test]
+fn replay_task_demos_ur5_on_fr3_adapter_beats_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = run_json(
+        &["replay", "--from", "ur5:ur5-unit-1", "--episodes", "1"],
+        dir.path(),
+    );
+    let cmd = v["mean_commands_mm"].as_f64().unwrap();
+    let ada = v["mean_deltas_adapter_mm"].as_f64().unwrap();
+    assert_eq!(
+        v["episodes"].as_array().unwrap().len(),
+        6,
+        "one demo per task"
+    );
+    // The paper: 116–170 mm by commands, 15–20 mm through the adapter.
+    assert!(cmd > 3.0 * ada, "commands {cmd} mm vs adapter {ada} mm");
+    assert!(ada < 40.0, "adapter {ada} mm");
+    assert!(dir.path().join("recorded.mcap").exists());
 }
 
 #[test]

@@ -158,7 +158,7 @@ const SIZE_FLAGS: &[(&str, &str, Option<&str>)] = &[
     ("eval", "--calib-steps", Some("[1, 10000]")),
     // Bounded by the policy's chunk length, known once a checkpoint is read.
     ("eval", "--execute", None),
-    ("replay", "--episodes", Some("[1, 1000]")),
+    ("replay", "--episodes", Some("[1, 100]")),
     ("replay", "--waypoints", Some("[1, 1000]")),
     ("demo", "--goals", Some("[1, 1000]")),
     ("demo", "--ticks", Some("[1, 1000]")),
@@ -253,7 +253,7 @@ fn help_lists_the_values_of_every_enumerated_flag() {
             "calibrate",
             &["fr3-unit-2", "circle", "square", "[1, 1000]"],
         ),
-        ("replay", &["ur5-unit-1", "rapier", "[1, 1000]"]),
+        ("replay", &["ur5-unit-1", "rapier", "[1, 100]", "tasks"]),
         (
             "eval",
             &[

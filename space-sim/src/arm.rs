@@ -335,6 +335,13 @@ impl<const N: usize, P: JointPlant<N>, C: Controller<N>> SimArm<N, P, C> {
             1.0
         };
         self.plant.set_friction_scale(factor);
+        let sd = self.unit.run_to_run.contact_friction_log_sd;
+        let contact = if sd > 0.0 {
+            Normal::new(0.0, sd).map_or(1.0, |n| n.sample(&mut self.var_rng).exp())
+        } else {
+            1.0
+        };
+        self.plant.set_contact_friction_scale(contact);
     }
 
     /// Inject `plan`'s faults into every episode from now on (see

@@ -101,6 +101,10 @@ pub trait JointPlant<const N: usize> {
     /// from now on, relative to the unit's: a run's friction variation
     /// ([`crate::unit::RunVariation`]). The default ignores it.
     fn set_friction_scale(&mut self, _scale: f64) {}
+    /// Scale the free objects' surface friction by `scale` (> 0) from the
+    /// next reset on: a run's contact perturbation. The default (no
+    /// objects) ignores it.
+    fn set_contact_friction_scale(&mut self, _scale: f64) {}
 }
 
 /// The joint state a plant integrates (what [`JointPlant`] reads out).

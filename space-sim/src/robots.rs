@@ -204,6 +204,11 @@ impl<const N: usize> JointPlant<N> for AnyPlant<N> {
     fn set_friction_scale(&mut self, scale: f64) {
         self.inner_mut().set_friction_scale(scale)
     }
+    fn set_contact_friction_scale(&mut self, scale: f64) {
+        if let Self::Rapier(p) = self {
+            p.set_object_friction_scale(scale)
+        }
+    }
 }
 
 /// Everything that defines one simulated arm setting. Validate with

@@ -16,7 +16,8 @@
 //! **Run to run** ([`RunVariation`]): per rollout seed, the policy tick's
 //! period jitters, joint friction varies (temperature, lubrication), and the
 //! joint-space move to the start pose ends in a slightly different posture
-//! (a redundant arm's null space), besides the sensor noise.
+//! (a redundant arm's null space), and the objects' surface friction varies
+//! (contact perturbation), besides the sensor noise.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -86,6 +87,10 @@ pub struct RunVariation {
     /// joint-space move to the start pose, rad: on a redundant arm the move
     /// ends in a slightly different posture. Default 0.05.
     pub start_posture_sd: f64,
+    /// Standard deviation of the log of a per-run factor on the free
+    /// objects' surface friction (contact perturbation: surface state,
+    /// dust). Default 0.1.
+    pub contact_friction_log_sd: f64,
 }
 
 impl Default for RunVariation {
@@ -94,6 +99,7 @@ impl Default for RunVariation {
             tick_jitter: 0.002,
             friction_log_sd: 0.25,
             start_posture_sd: 0.05,
+            contact_friction_log_sd: 0.1,
         }
     }
 }
@@ -104,6 +110,7 @@ impl RunVariation {
         tick_jitter: 0.0,
         friction_log_sd: 0.0,
         start_posture_sd: 0.0,
+        contact_friction_log_sd: 0.0,
     };
 
     fn check(&self) -> std::result::Result<(), String> {
@@ -111,6 +118,7 @@ impl RunVariation {
             ("tick_jitter", self.tick_jitter, 0.02),
             ("friction_log_sd", self.friction_log_sd, 1.0),
             ("start_posture_sd", self.start_posture_sd, 0.3),
+            ("contact_friction_log_sd", self.contact_friction_log_sd, 1.0),
         ] {
             if !(x.is_finite() && (0.0..=max).contains(&x)) {
                 return Err(format!("run_to_run.{name} = {x} must be in [0, {max}]"));
@@ -215,7 +223,7 @@ impl std::str::FromStr for UnitPreset {
 
 /// The documented unit-to-unit spread ([`HardwareUnit::sample`]): unit 2
 /// and the default fleet are drawn with it. Calibrated on the paper's FR3
-/// unit-1 → unit-2 command replay (32.6 mm; 26.6 mm simulated, space-sim
+/// unit-1 → unit-2 command replay (32.6 mm; 25.6 mm simulated, seed 0, space-sim
 /// README "Physics calibration"): friction σ_log 0.6, feedback gains ±10 %
 /// and link masses ±2 % at 1σ, joint offsets 6 mrad at 1σ, up to 6 ms
 /// latency.

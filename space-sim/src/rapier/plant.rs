@@ -359,6 +359,29 @@ impl<const N: usize> RapierPlant<N> {
         Ok(())
     }
 
+    /// Scale every free object's surface friction to `scale` (> 0) × its
+    /// configured coefficient from the next reset on: a run's contact
+    /// perturbation ([`crate::unit::RunVariation::contact_friction_log_sd`]).
+    pub fn set_object_friction_scale(&mut self, scale: f64) {
+        if !(scale.is_finite() && scale > 0.0) {
+            return;
+        }
+        for (i, h) in self.boxes.objects.iter().enumerate() {
+            let mu = self.config.objects[i].friction * scale;
+            let colliders: Vec<_> = self
+                .pristine
+                .bodies
+                .get(*h)
+                .map(|rb| rb.colliders().to_vec())
+                .unwrap_or_default();
+            for c in colliders {
+                if let Some(col) = self.pristine.colliders.get_mut(c) {
+                    col.set_friction(mu);
+                }
+            }
+        }
+    }
+
     /// Number of fixed boxes.
     pub fn num_fixtures(&self) -> usize {
         self.boxes.fixtures.len()

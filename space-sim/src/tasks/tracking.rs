@@ -80,7 +80,8 @@ pub struct TrackingRow {
 }
 
 /// Expert demos of every task of `setup` on `robot` with `spec` (training
-/// layouts: starts drawn from the shared start box).
+/// layouts: starts drawn from the shared start box), with unique episode
+/// ids in task order.
 pub fn record_demos(
     setup: &TrackingSetup,
     robot: RobotKind,
@@ -99,6 +100,7 @@ pub fn record_demos(
             episodes: setup.episodes_per_task,
             seed: setup.seed.wrapping_add(1000 * k as u64),
             layouts: LayoutMode::Random,
+            first_episode_id: all.len() as u64,
             ..Default::default()
         };
         all.extend(record(&config)?.0);
