@@ -101,6 +101,14 @@ pub fn rollout_expert<E: Embodiment>(
     if let Some(i) = env.layout().eval_index {
         extra.insert("eval_layout".into(), i.to_string());
     }
+    // The start pose (base frame): derived from the layout and seed again
+    // on replay (`layout_of`); recorded for readers of the file.
+    let start = env.layout().start;
+    extra.insert(
+        "start_tcp_to_base".into(),
+        serde_json::to_string(&(start.position.as_slice(), start.rotation.coords.as_slice()))
+            .unwrap_or_default(),
+    );
     if let Some(t) = env.completion_time_s() {
         extra.insert("completion_time_s".into(), format!("{t:.4}"));
     }
