@@ -13,7 +13,9 @@ use serde::Serialize;
 use space_core::dataset::{ChunkCompression, DatasetWriter, Episode, WriterOptions};
 use space_core::range::WORKER_THREADS;
 use space_sim::robots::{ArmSpec, PlantKind};
-use space_sim::tasks::record::{record, Fleet, LayoutMode, RecordConfig, RecordStats, Source};
+use space_sim::tasks::record::{
+    record, Fleet, LayoutMode, Perturbations, RecordConfig, RecordStats, Source,
+};
 use space_sim::tasks::{TaskConfig, TaskKind};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -52,6 +54,15 @@ pub struct RecordArgs {
     /// Keep failed episodes (flagged success = false) instead of replacing them.
     #[arg(long)]
     keep_failures: bool,
+    #[arg(long, default_value_t = 0.0, help = flags::help(
+        "DART-style perturbation segments started per tick (robot sources; 0 = none, \
+         0.03 the tested plan: 3-tick pushes of 12 mm / 0.03 rad per tick; perturbed \
+         steps are left out of the training loss)", &Perturbations::RATE))]
+    perturb_rate: f64,
+    #[arg(long, default_value_t = RecordConfig::default().speed_spread, help = flags::help(
+        "Per-episode spread of the expert's speed (factor uniform in [1 - s, 1 + s])",
+        &RecordConfig::SPEED_SPREAD))]
+    speed_spread: f64,
     #[arg(long, help = flags::help("Worker threads; default: all cores", &WORKER_THREADS))]
     threads: Option<usize>,
     /// Record only shard i of n of the episodes, e.g. `0/4`; combine with `space merge`.
@@ -161,6 +172,8 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
             ("threads", "--threads"),
             ("fleet.units", "--fleet"),
             ("fleet.spread", "--fleet-spread"),
+            ("perturb.rate", "--perturb-rate"),
+            ("speed_spread", "--speed-spread"),
         ],
     ]
     .concat();
@@ -177,6 +190,15 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
         fleet: Some(fleet),
         keep_failures: args.keep_failures,
         threads,
+        perturb: if args.perturb_rate > 0.0 {
+            Perturbations {
+                rate: args.perturb_rate,
+                ..Perturbations::dart()
+            }
+        } else {
+            Perturbations::NONE
+        },
+        speed_spread: args.speed_spread,
         ..Default::default()
     };
     // The hand-held source records at the policy rate asked for too.

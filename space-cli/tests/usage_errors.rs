@@ -24,6 +24,8 @@ const CASES: &[(&str, &str)] = &[
     ("train --obs-std-floor 0", "--obs-std-floor"),
     ("train --threads 0", "--threads"),
     // record
+    ("record --perturb-rate 0.9", "--perturb-rate"),
+    ("record --speed-spread 2", "--speed-spread"),
     ("record --task juggle", "juggle"),
     ("record --episodes 0", "--episodes"),
     ("record --rate-hz nan", "rate"),

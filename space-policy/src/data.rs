@@ -12,6 +12,9 @@
 //! [`space_core::relabel::actions_from_commands`], padded and masked past the
 //! end by [`space_core::relabel::chunk_at`]). Each action is the 6-D part in
 //! the model's rotation convention followed by the absolute gripper target.
+//! Steps a recording perturbed (`extra.perturbed_steps`, DART-style, see
+//! `space_sim::tasks::record`) are masked out of every chunk, for either
+//! target: their labels include the push.
 
 use space_core::dataset::{Episode, SourceKind};
 use space_core::relabel::{actions_from_commands, actions_from_poses, chunk_at};
@@ -86,6 +89,16 @@ impl Source {
     }
 }
 
+/// The steps of `ep` a recording perturbed (its `extra.perturbed_steps`,
+/// a JSON array of step indices; none when absent or unreadable).
+pub(crate) fn perturbed_steps(ep: &Episode) -> Vec<usize> {
+    ep.meta
+        .extra
+        .get("perturbed_steps")
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or_default()
+}
+
 /// The samples of one source in one split, row-major.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct SampleSet {
@@ -151,6 +164,14 @@ impl SampleSet {
                     actions_from_commands(&cmds, &grippers)?
                 }
             };
+            // Perturbed steps (DART-style recordings) carry no label: the
+            // executed command and the motion it achieved include the push.
+            let mut valid = valid;
+            for t in perturbed_steps(ep) {
+                if let Some(v) = valid.get_mut(t) {
+                    *v = false;
+                }
+            }
             for (t, step) in ep.steps.iter().enumerate().take(n - 1) {
                 if step.task_obs.len() != ep.meta.task_obs_names.len() {
                     return Err(source.err(
@@ -250,6 +271,37 @@ pub(crate) fn fit_normalizers(
 mod tests {
     use super::*;
     use crate::toy::{reach_episodes, ToyConfig};
+
+    #[test]
+    fn perturbed_steps_are_masked_out_of_every_chunk_for_both_targets() {
+        let mut eps = reach_episodes(&ToyConfig {
+            episodes: 1,
+            steps: 6,
+            ..ToyConfig::default()
+        });
+        eps[0]
+            .meta
+            .extra
+            .insert("perturbed_steps".into(), "[2]".into());
+        let spec = FeatureSpec::from_meta(&eps[0].meta);
+        let refs: Vec<&Episode> = eps.iter().collect();
+        let h = 3;
+        for target in [ActionTarget::StateDelta, ActionTarget::Command] {
+            let src = Source::new("toy", eps.clone()).with_target(target);
+            let set = SampleSet::build(&src, &refs, &spec, h, RotationConvention::RotationVector)
+                .unwrap();
+            // Sample t's chunk covers steps t..t+3: step 2 is masked wherever it
+            // appears (sample 0 slot 2, sample 1 slot 1, sample 2 slot 0).
+            assert_eq!(&set.mask[0..3], &[1.0, 1.0, 0.0], "{target:?}");
+            assert_eq!(&set.mask[3..6], &[1.0, 0.0, 1.0], "{target:?}");
+            assert_eq!(&set.mask[6..9], &[0.0, 1.0, 1.0], "{target:?}");
+            assert_eq!(&set.mask[9..12], &[1.0, 1.0, 0.0], "{target:?}");
+            // The recovery after it is ordinary data; the sample at the
+            // perturbed step still trains on the steps after it.
+            assert_eq!(set.valid, vec![2, 2, 2, 2, 1]);
+        }
+        assert_eq!(perturbed_steps(&eps[0]), vec![2]);
+    }
 
     #[test]
     fn chunks_are_per_step_padded_and_masked() {

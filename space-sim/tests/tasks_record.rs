@@ -116,3 +116,62 @@ fn fleets_eval_layouts_and_hand_held_sources() {
     assert!(h.steps.iter().all(|s| s.command.is_none()));
     assert_eq!(h.meta.success, Some(true));
 }
+
+/// DART-style recordings: some steps are perturbed and listed, the expert
+/// recovers and still succeeds, the speed varies per episode, and the whole
+/// is seeded; the default records neither.
+#[test]
+fn perturbed_recordings_are_listed_and_still_succeed() {
+    use space_sim::tasks::record::Perturbations;
+    let cfg = RecordConfig {
+        task: TaskConfig::new(TaskKind::Stack),
+        episodes: 6,
+        seed: 40,
+        perturb: Perturbations::dart(),
+        speed_spread: 0.3,
+        ..Default::default()
+    };
+    assert!(!RecordConfig::default().perturb.is_active());
+    assert_eq!(RecordConfig::default().speed_spread, 0.0);
+    let (eps, stats) = record(&cfg).unwrap();
+    assert_eq!(eps.len(), 6);
+    // The scripted expert recovers from the pushes.
+    assert!(stats.succeeded * 10 >= stats.attempted * 9, "{stats:?}");
+    let listed: Vec<Vec<usize>> = eps
+        .iter()
+        .map(|e| {
+            e.meta
+                .extra
+                .get("perturbed_steps")
+                .map(|s| serde_json::from_str(s).unwrap())
+                .unwrap_or_default()
+        })
+        .collect();
+    let total: usize = listed.iter().map(Vec::len).sum();
+    assert!(total >= 6, "perturbed steps: {listed:?}");
+    for (e, l) in eps.iter().zip(&listed) {
+        assert!(l.iter().all(|&t| t + 1 < e.steps.len()));
+        // Segments of `ticks` consecutive steps.
+        assert!(l.windows(2).all(|w| w[0] < w[1]));
+    }
+    // Speeds differ: the episodes' lengths spread.
+    let lens: Vec<usize> = eps.iter().map(|e| e.steps.len()).collect();
+    assert!(
+        lens.iter().max().unwrap() - lens.iter().min().unwrap() > 10,
+        "{lens:?}"
+    );
+    // Seeded: the same configuration gives the same episodes.
+    let (again, _) = record(&cfg).unwrap();
+    assert_eq!(eps, again);
+    // Off: nothing listed.
+    let off = RecordConfig {
+        perturb: Perturbations::NONE,
+        speed_spread: 0.0,
+        episodes: 2,
+        ..cfg
+    };
+    let (plain, _) = record(&off).unwrap();
+    assert!(plain
+        .iter()
+        .all(|e| !e.meta.extra.contains_key("perturbed_steps")));
+}

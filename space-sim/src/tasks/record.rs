@@ -22,8 +22,28 @@
 //! time, the time limit, the physics step and plant, and the payload.
 //!
 //! Recording is deterministic for a configuration: attempt `i` uses seed
-//! `seed + i` (layout, sensor noise) and, with a fleet, unit `i mod units`;
-//! the result does not depend on the thread count.
+//! `seed + i` (layout, start pose, sensor noise, run-to-run variation,
+//! perturbations, expert speed) and, with a fleet, unit `i mod units`; the
+//! result does not depend on the thread count.
+//!
+//! # Demonstrations that teach recovery
+//!
+//! A robot recording can be perturbed DART-style ([`Perturbations::dart`];
+//! off by default, see below): now and then, for a few ticks, the executed
+//! command is the expert's plus
+//! a constant push off its path; the expert then recovers from where the arm
+//! is. The perturbed steps are listed in `extra.perturbed_steps` (JSON array
+//! of step indices) and training leaves their labels out of the loss (for
+//! command and Δp targets alike, `space-policy`); the recoveries are ordinary
+//! data. The expert's speed can vary per episode ([`RecordConfig::speed_spread`]);
+//! starts always come from the shared start box ([`super::start`]).
+//!
+//! Both are off by default because, with today's learner, each lowers the
+//! success of the policies trained on the data (pnp-box, 50 demos, FR3 unit
+//! 1, Δp policy through the adapter, 3 training seeds × 30 rollouts: 88 %
+//! plain, 62 % with perturbations, 66 % with a ±30 % speed spread, 41 % with
+//! both; command policy 39 % plain, 23 % with both).
+
 //!
 //! [`replay_commands`] and [`replay_deltas`] replay a recorded episode on
 //! another embodiment (the same layout, another noise seed) by its commands
@@ -46,6 +66,122 @@ use crate::{Error, HardwareUnit, Result};
 /// How long a recording may run, as a multiple of the task's time limit.
 pub const RECORD_TIME_FACTOR: f64 = 2.0;
 
+/// DART-style perturbations of a robot recording (see the module docs).
+/// The default is none ([`Perturbations::NONE`]); [`Perturbations::dart`]
+/// is the tested plan.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Perturbations {
+    /// Probability per tick that a perturbation segment starts (outside
+    /// one). Default 0 ([`Perturbations::dart`]: 0.03, about four segments
+    /// per demo).
+    pub rate: f64,
+    /// Length of a segment, ticks. Default 0 (dart: 3).
+    pub ticks: u32,
+    /// Size of the push added to the linear command per tick, m (a random
+    /// direction per segment, held through it). Default 0 (dart: 0.012).
+    pub lin: f64,
+    /// Size of the push added to the angular command per tick, rad.
+    /// Default 0 (dart: 0.03).
+    pub ang: f64,
+}
+
+impl Default for Perturbations {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+impl Perturbations {
+    /// The tested plan: a segment starts with probability 0.03 per tick
+    /// (about four per demo), lasts 3 ticks, and adds a 12 mm / 0.03 rad
+    /// push per tick in a random direction.
+    pub fn dart() -> Self {
+        Self {
+            rate: 0.03,
+            ticks: 3,
+            lin: 0.012,
+            ang: 0.03,
+        }
+    }
+
+    /// No perturbations.
+    pub const NONE: Perturbations = Perturbations {
+        rate: 0.0,
+        ticks: 0,
+        lin: 0.0,
+        ang: 0.0,
+    };
+    /// Valid segment start probabilities per tick.
+    pub const RATE: RangeSpec<f64> = RangeSpec::new(0.0, 0.5);
+
+    /// Whether any perturbation happens.
+    pub fn is_active(&self) -> bool {
+        self.rate > 0.0 && self.ticks > 0 && (self.lin > 0.0 || self.ang > 0.0)
+    }
+
+    /// Check the ranges: rate in [`Perturbations::RATE`], at most 30 ticks,
+    /// pushes in [0, 0.05] m and [0, 0.2] rad.
+    pub fn check(&self) -> Result<()> {
+        Self::RATE.check("perturb.rate", self.rate)?;
+        RangeSpec::new(0u32, 30).check("perturb.ticks", self.ticks)?;
+        RangeSpec::new(0.0, 0.05)
+            .unit("m")
+            .check("perturb.lin", self.lin)?;
+        RangeSpec::new(0.0, 0.2)
+            .unit("rad")
+            .check("perturb.ang", self.ang)?;
+        Ok(())
+    }
+}
+
+/// The perturbation state of one recorded episode.
+struct Perturber {
+    plan: Perturbations,
+    rng: rand_chacha::ChaCha8Rng,
+    left: u32,
+    push: Vec6,
+}
+
+impl Perturber {
+    fn new(plan: Perturbations, seed: u64) -> Self {
+        Self {
+            plan,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xDA27_0000_0000_0014),
+            left: 0,
+            push: Vec6::zeros(),
+        }
+    }
+
+    /// The push to add to this tick's command (zero outside a segment).
+    fn next(&mut self) -> Option<Vec6> {
+        use rand::Rng;
+        if !self.plan.is_active() {
+            return None;
+        }
+        if self.left == 0 && self.rng.random::<f64>() < self.plan.rate {
+            self.left = self.plan.ticks;
+            let dir = |scale: f64, rng: &mut rand_chacha::ChaCha8Rng| {
+                let v = nalgebra::Vector3::from_fn(|_, _| rng.random_range(-1.0..=1.0));
+                let n = v.norm();
+                if n > 1e-9 {
+                    v * (scale / n)
+                } else {
+                    nalgebra::Vector3::zeros()
+                }
+            };
+            let lin = dir(self.plan.lin, &mut self.rng);
+            let ang = dir(self.plan.ang, &mut self.rng);
+            self.push = Vec6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
+        }
+        if self.left == 0 {
+            return None;
+        }
+        self.left -= 1;
+        Some(self.push)
+    }
+}
+
 /// Run `expert` on `env` from its current reset state until the expert is
 /// done (or twice the time limit) and record the episode.
 pub fn rollout_expert<E: Embodiment>(
@@ -53,7 +189,22 @@ pub fn rollout_expert<E: Embodiment>(
     expert: &mut Expert,
     episode_id: u64,
 ) -> Result<Episode> {
+    rollout_expert_perturbed(env, expert, episode_id, Perturbations::NONE)
+}
+
+/// [`rollout_expert`] with DART-style perturbations `plan` (drawn from the
+/// layout's seed; robots only: a hand-held recording has no commands to
+/// perturb, and `plan` is ignored there). The perturbed steps are listed in
+/// the episode's `extra.perturbed_steps`.
+pub fn rollout_expert_perturbed<E: Embodiment>(
+    env: &mut TaskEnv<E>,
+    expert: &mut Expert,
+    episode_id: u64,
+    plan: Perturbations,
+) -> Result<Episode> {
     expert.reset();
+    let mut perturber = Perturber::new(plan, env.layout().seed);
+    let mut perturbed: Vec<usize> = Vec::new();
     let max_ticks = (env.time_limit_s() * RECORD_TIME_FACTOR * env.control_rate_hz()).ceil() as u64;
     let mut steps = Vec::new();
     let mut q = Vec::new();
@@ -62,9 +213,15 @@ pub fn rollout_expert<E: Embodiment>(
     let robot = env.embodiment().info().source == space_core::dataset::SourceKind::Robot;
     while env.ticks() < max_ticks && !expert.done() {
         let obs = env.obs();
-        let (u, gt) = expert.act(&obs);
+        let (mut u, gt) = expert.act(&obs);
         if expert.done() {
             break;
+        }
+        if robot {
+            if let Some(push) = perturber.next() {
+                u += push;
+                perturbed.push(steps.len());
+            }
         }
         g = gt;
         env.embodiment().joint_positions(&mut q);
@@ -111,6 +268,12 @@ pub fn rollout_expert<E: Embodiment>(
     );
     if let Some(t) = env.completion_time_s() {
         extra.insert("completion_time_s".into(), format!("{t:.4}"));
+    }
+    if !perturbed.is_empty() {
+        extra.insert(
+            "perturbed_steps".into(),
+            serde_json::to_string(&perturbed).unwrap_or_default(),
+        );
     }
     extra.insert("time_limit_s".into(), task.time_limit_s().to_string());
     let meta = EpisodeMeta {
@@ -405,6 +568,14 @@ pub struct RecordConfig {
     pub threads: usize,
     /// Id of the first kept episode. Default 0.
     pub first_episode_id: u64,
+    /// DART-style perturbations of robot recordings (module docs). Default
+    /// none; [`Perturbations::dart`] is the tested plan.
+    pub perturb: Perturbations,
+    /// Per-episode spread of the expert's speed: its transit and approach
+    /// speeds are multiplied by a factor uniform in `[1 − s, 1 + s]` drawn
+    /// from the attempt's seed. Default 0 (off, see the module docs), range
+    /// [`RecordConfig::SPEED_SPREAD`] = [0, 0.6].
+    pub speed_spread: f64,
 }
 
 impl Default for RecordConfig {
@@ -422,6 +593,8 @@ impl Default for RecordConfig {
             keep_failures: false,
             threads: 1,
             first_episode_id: 0,
+            perturb: Perturbations::NONE,
+            speed_spread: 0.0,
         }
     }
 }
@@ -429,6 +602,8 @@ impl Default for RecordConfig {
 impl RecordConfig {
     /// Valid numbers of episodes.
     pub const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 10_000);
+    /// Valid expert speed spreads.
+    pub const SPEED_SPREAD: RangeSpec<f64> = RangeSpec::new(0.0, 0.6);
 
     /// Check every range: the task ([`TaskConfig::check`]), the arm
     /// ([`ArmSpec::check`]), the episode and thread counts, the fleet
@@ -437,6 +612,8 @@ impl RecordConfig {
         self.task.check()?;
         self.arm.check()?;
         Self::EPISODES.check("episodes", self.episodes)?;
+        Self::SPEED_SPREAD.check("speed_spread", self.speed_spread)?;
+        self.perturb.check()?;
         WORKER_THREADS.check("threads", self.threads)?;
         if let Some(f) = &self.fleet {
             f.check()?;
@@ -499,7 +676,6 @@ where
     let work = |slice: Vec<usize>| -> Result<Vec<Attempt>> {
         let mut out = Vec::with_capacity(slice.len());
         let mut env: Option<(Option<usize>, TaskEnv<E>)> = None;
-        let mut expert = Expert::new(config.task.kind, config.expert);
         for i in slice {
             let unit = units.map(|u| i % u.len());
             if env.as_ref().map(|e| e.0) != Some(unit) {
@@ -513,7 +689,8 @@ where
                 LayoutMode::Random => env.reset_random(seed)?,
                 LayoutMode::Eval => env.reset_eval(i, seed)?,
             }
-            let ep = rollout_expert(env, &mut expert, i as u64)?;
+            let mut expert = Expert::new(config.task.kind, expert_for(config, seed));
+            let ep = rollout_expert_perturbed(env, &mut expert, i as u64, config.perturb)?;
             out.push((i, ep, env.elapsed_s()));
         }
         Ok(out)
@@ -549,6 +726,23 @@ where
     }
     all.sort_by_key(|a| a.0);
     Ok(all)
+}
+
+/// The expert's settings for the attempt with seed `seed`: its speeds
+/// scaled by the episode's speed factor.
+fn expert_for(config: &RecordConfig, seed: u64) -> ExpertParams {
+    use rand::Rng;
+    let s = config.speed_spread;
+    if s <= 0.0 {
+        return config.expert;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5bee_d000_0000_0014);
+    let f = rng.random_range(1.0 - s..=1.0 + s);
+    ExpertParams {
+        fast_step: config.expert.fast_step * f,
+        slow_step: config.expert.slow_step * f,
+        ..config.expert
+    }
 }
 
 fn record_with<E, F>(

@@ -101,6 +101,10 @@ pub fn record_demos(
             seed: setup.seed.wrapping_add(1000 * k as u64),
             layouts: LayoutMode::Random,
             first_episode_id: all.len() as u64,
+            // The paper replays ordinary demos: no DART perturbations, the
+            // expert at its nominal speed.
+            perturb: super::record::Perturbations::NONE,
+            speed_spread: 0.0,
             ..Default::default()
         };
         all.extend(record(&config)?.0);
