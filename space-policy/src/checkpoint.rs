@@ -5,7 +5,7 @@
 //! | file | what |
 //! |---|---|
 //! | [`MODEL_WEIGHTS`] `model.safetensors` | the network, `F32`, tensors named as in the equivalent `torch.nn.Sequential` (`net.0.weight` `[out, in]`, …) |
-//! | [`MODEL_JSON`] `model.json` | format version, [`PolicyMeta`] (network shape, horizon, target, rotation convention, feature layout and names, normalisers, training metadata) and a checksum of the weights |
+//! | [`MODEL_JSON`] `model.json` | format version, [`PolicyMeta`] (network shape, horizon, target, rotation convention, feature layout, input layout with the dropped features, gripper head, normalisers, training metadata), `feature_names` (the network inputs, in input order), `observation_feature_names` (the full layout callers write) and a checksum of the weights |
 //! | [`TRAINER_STATE`] `trainer.safetensors` | resume only: Adam's moments (`adam.m`, `adam.v`) and each source's sampling permutation (`sampler.perm.{i}`, `U32`) |
 //! | [`TRAINER_JSON`] `trainer.json` | resume only: the training config, step and epoch, Adam's step count, the sampler's RNG state and cursors, the history, a fingerprint of the training data, checksums of both weight files |
 //!
@@ -46,8 +46,13 @@ pub const TRAINER_STATE: &str = "trainer.safetensors";
 pub const TRAINER_JSON: &str = "trainer.json";
 /// Format name written into `model.json`.
 pub const MODEL_FORMAT: &str = "space-policy-mlp";
-/// Format version written into `model.json` and `trainer.json`.
-pub const FORMAT_VERSION: u32 = 1;
+/// Format version written into `model.json` and `trainer.json`. Version 2
+/// records the input layout and the gripper head; `model.json` files of
+/// version 1 still load (every feature in, regressed gripper), `trainer.json`
+/// files must be of this version.
+pub const FORMAT_VERSION: u32 = 2;
+/// Oldest `model.json` format version that loads.
+pub const MIN_MODEL_FORMAT_VERSION: u32 = 1;
 
 #[derive(Serialize, Deserialize)]
 struct ModelFile {
@@ -56,7 +61,12 @@ struct ModelFile {
     weights_file: String,
     weights_fnv1a64: String,
     num_params: usize,
+    /// The network inputs' names, in input order (version 1: the full layout).
+    #[serde(default)]
     feature_names: Vec<String>,
+    /// The full observation layout's names (what callers write).
+    #[serde(default)]
+    observation_feature_names: Vec<String>,
     #[serde(flatten)]
     meta: PolicyMeta,
 }
@@ -241,7 +251,8 @@ pub(crate) fn save_model(dir: &Path, meta: &PolicyMeta, mlp: &Mlp) -> Result<Str
         weights_file: MODEL_WEIGHTS.into(),
         weights_fnv1a64: hash.clone(),
         num_params: mlp.num_params(),
-        feature_names: meta.features.names(),
+        feature_names: meta.input_names(),
+        observation_feature_names: meta.features.names(),
         meta: meta.clone(),
     };
     let json = serde_json::to_vec_pretty(&file).map_err(|e| corrupt(&jpath, e.to_string()))?;
@@ -282,8 +293,13 @@ pub(crate) fn load_model_with_hash(dir: &Path) -> Result<(PolicyMeta, Mlp, Strin
         .get("format_version")
         .and_then(|v| v.as_u64())
         .unwrap_or(0);
-    if version != FORMAT_VERSION as u64 {
-        return Err(mismatch(&jpath, "format_version", FORMAT_VERSION, version));
+    if !(MIN_MODEL_FORMAT_VERSION as u64..=FORMAT_VERSION as u64).contains(&version) {
+        return Err(mismatch(
+            &jpath,
+            "format_version",
+            format!("{MIN_MODEL_FORMAT_VERSION} to {FORMAT_VERSION}"),
+            version,
+        ));
     }
     let file: ModelFile = serde_json::from_value(value)
         .map_err(|e| corrupt(&jpath, format!("bad model metadata: {e}")))?;

@@ -11,14 +11,23 @@
 //! [`space_core::relabel::actions_from_poses`] or
 //! [`space_core::relabel::actions_from_commands`], padded and masked past the
 //! end by [`space_core::relabel::chunk_at`]). Each action is the 6-D part in
-//! the model's rotation convention followed by the absolute gripper target.
+//! the model's rotation convention followed by the absolute gripper target;
+//! with the [`GripperHead::Classifier`] head that target becomes a class
+//! label (1 = closed when the target is > 0.5, else 0).
+//!
+//! The samples hold the full feature vector until the input layout is fitted
+//! ([`fit_normalizers`]); normalising then keeps only the network inputs.
 
 use space_core::dataset::{Episode, SourceKind};
 use space_core::relabel::{actions_from_commands, actions_from_poses, chunk_at};
 use space_core::{Action, ActionTarget, CartesianDelta, RotationConvention, Vec6};
 
-use crate::features::{FeatureSpec, PROPRIO_RANGE};
+use crate::features::{
+    fixed_alias, DropReason, DroppedFeature, FeatureSpec, InputLayout, CONSTANT_STD,
+    TASK_OBS_START,
+};
 use crate::norm::{Moments, Normalizer};
+use crate::policy::GripperHead;
 use crate::{Error, Result};
 
 /// Width of one action: 6-D motion + gripper.
@@ -35,8 +44,8 @@ pub struct Source {
     /// [`ActionTarget::StateDelta`]; [`ActionTarget::Command`] needs recorded
     /// commands on every step but the last.
     pub target: ActionTarget,
-    /// Zero the absolute TCP pose features ([`PROPRIO_RANGE`]) of this
-    /// source's samples after normalisation (docs/conventions.md). Default false.
+    /// Zero the absolute TCP pose features (every copy:
+    /// [`FeatureSpec::absolute_tcp`]) of this source's samples after normalisation (docs/conventions.md). Default false.
     pub proprio_mask: bool,
     /// Relative share of each batch (co-training). Weights are normalised
     /// over the sources; equal weights (the default, 1.0) give the paper's
@@ -90,7 +99,8 @@ impl Source {
 #[derive(Clone, Debug, Default)]
 pub(crate) struct SampleSet {
     pub(crate) n: usize,
-    /// `n × obs_dim` features (raw, then normalised and masked in place).
+    /// `n × obs_dim` features (raw, full layout), then `n × input_dim`
+    /// network inputs (normalised and masked).
     pub(crate) obs: Vec<f32>,
     /// `n × H × 7` actions (raw, then normalised in place).
     pub(crate) act: Vec<f32>,
@@ -187,16 +197,50 @@ impl SampleSet {
         Ok(set)
     }
 
-    /// Normalise (and mask) in place.
-    pub(crate) fn normalize(&mut self, obs: &Normalizer, act: &Normalizer, mask_proprio: bool) {
+    /// Keep the network inputs of `layout`, normalise (and mask) in place;
+    /// with the classifier head the gripper channel becomes its label.
+    pub(crate) fn normalize(
+        &mut self,
+        layout: &InputLayout,
+        obs: &Normalizer,
+        act: &Normalizer,
+        mask_proprio: bool,
+        gripper: GripperHead,
+    ) {
+        let d_in = layout.dim();
+        if self.n > 0 {
+            let d_raw = self.obs.len() / self.n;
+            let mut x = vec![0.0f32; self.n * d_in];
+            for (o, r) in x
+                .chunks_exact_mut(d_in)
+                .zip(self.obs.chunks_exact(d_raw))
+            {
+                layout.gather(r, o);
+            }
+            self.obs = x;
+        }
         obs.normalize(&mut self.obs);
-        act.normalize(&mut self.act);
-        if mask_proprio {
-            let d = obs.dim();
-            for row in self.obs.chunks_exact_mut(d) {
-                row[PROPRIO_RANGE].fill(0.0);
+        if gripper == GripperHead::Classifier {
+            for a in self.act.chunks_exact_mut(ACTION_DIM) {
+                a[ACTION_DIM - 1] = gripper_label(a[ACTION_DIM - 1]);
             }
         }
+        act.normalize(&mut self.act);
+        if mask_proprio {
+            for row in self.obs.chunks_exact_mut(d_in) {
+                layout.mask(row);
+            }
+        }
+    }
+}
+
+/// The class label of a gripper target: 1 (closed) when `target > 0.5`, else 0.
+#[inline]
+pub fn gripper_label(target: f32) -> f32 {
+    if target > 0.5 {
+        1.0
+    } else {
+        0.0
     }
 }
 
@@ -208,22 +252,36 @@ fn convert(v: &Vec6, from: RotationConvention, to: RotationConvention) -> Vec6 {
     }
 }
 
-/// Fit the normalisers on the training samples: observations over every
-/// sample, except that the masked (proprio) features only count samples of
-/// unmasked sources; actions over the real (unpadded) actions only.
+/// Fit the input layout and the normalisers on the training samples (full
+/// feature rows):
+///
+/// - observation moments over every sample, except that the absolute-TCP
+///   features ([`FeatureSpec::absolute_tcp`]) only count samples of unmasked
+///   sources;
+/// - a feature with std ≤ [`CONSTANT_STD`] is left out; so is a task
+///   observation that repeats a fixed feature by name ([`fixed_alias`]) and
+///   any feature equal bit for bit to an earlier kept one on every sample of
+///   every source;
+/// - the observation normaliser covers the kept features only; the action
+///   normaliser is fitted over the real (unpadded) actions, its gripper
+///   channel the identity for the classifier head (labels and logits are
+///   not standardised).
 pub(crate) fn fit_normalizers(
     sets: &[(&SampleSet, bool)],
-    obs_dim: usize,
+    spec: &FeatureSpec,
     horizon: usize,
     obs_floor: f64,
     act_floor: f64,
-) -> (Normalizer, Normalizer) {
+    gripper: GripperHead,
+) -> Result<(InputLayout, Normalizer, Normalizer)> {
+    let obs_dim = spec.dim();
+    let abs_tcp = spec.absolute_tcp();
     let mut om = Moments::new(obs_dim);
     let mut am = Moments::new(ACTION_DIM);
     for (set, masked) in sets {
         for row in set.obs.chunks_exact(obs_dim) {
             for (i, v) in row.iter().enumerate() {
-                if *masked && PROPRIO_RANGE.contains(&i) {
+                if *masked && abs_tcp[i] {
                     continue;
                 }
                 om.push(i, *v as f64);
@@ -243,7 +301,72 @@ pub(crate) fn fit_normalizers(
             }
         }
     }
-    (om.finish(obs_floor), am.finish(act_floor))
+    let names = spec.names();
+    let same_column = |i: usize, k: usize| {
+        sets.iter().all(|(set, _)| {
+            set.obs
+                .chunks_exact(obs_dim)
+                .all(|r| r[i].to_bits() == r[k].to_bits())
+        })
+    };
+    let mut indices: Vec<usize> = Vec::with_capacity(obs_dim);
+    let mut dropped = Vec::new();
+    for i in 0..obs_dim {
+        let reason = if let Some((mean, _)) = om.stats(i).filter(|(_, s)| *s <= CONSTANT_STD) {
+            Some(DropReason::Constant { value: mean as f32 })
+        } else if let Some(j) = (i >= TASK_OBS_START)
+            .then(|| fixed_alias(&spec.task_obs_names[i - TASK_OBS_START]))
+            .flatten()
+            .filter(|j| indices.contains(j))
+        {
+            Some(DropReason::Duplicate {
+                of: names[j].clone(),
+            })
+        } else {
+            indices
+                .iter()
+                .find(|&&k| same_column(i, k))
+                .map(|&k| DropReason::Duplicate {
+                    of: names[k].clone(),
+                })
+        };
+        match reason {
+            Some(reason) => dropped.push(DroppedFeature {
+                name: names[i].clone(),
+                reason,
+            }),
+            None => indices.push(i),
+        }
+    }
+    if indices.is_empty() {
+        return Err(Error::invalid(
+            "sources",
+            format!("{obs_dim} features"),
+            "every observation feature is constant over the training set",
+        ));
+    }
+    let masked = indices
+        .iter()
+        .enumerate()
+        .filter(|(_, &i)| abs_tcp[i])
+        .map(|(p, _)| p)
+        .collect();
+    let full = om.finish(obs_floor);
+    let obs_norm = Normalizer {
+        mean: indices.iter().map(|&i| full.mean[i]).collect(),
+        std: indices.iter().map(|&i| full.std[i]).collect(),
+    };
+    let mut act_norm = am.finish(act_floor);
+    if gripper == GripperHead::Classifier {
+        act_norm.mean[ACTION_DIM - 1] = 0.0;
+        act_norm.std[ACTION_DIM - 1] = 1.0;
+    }
+    let layout = InputLayout {
+        indices,
+        masked,
+        dropped,
+    };
+    Ok((layout, obs_norm, act_norm))
 }
 
 #[cfg(test)]

@@ -16,6 +16,26 @@
 //!
 //! The features are raw (un-normalised); the policy normalises them with the
 //! statistics stored in its checkpoint and then applies the mask.
+//!
+//! # Network input
+//!
+//! Callers always write the full layout above; the network reads a subset of
+//! it, the [`InputLayout`] fitted by the trainer and stored in the
+//! checkpoint (`input` in `model.json`, with the final names in
+//! `feature_names`):
+//!
+//! - a feature that repeats another one is left out (the first copy is kept):
+//!   the task observations `tcp.pos.*`, `tcp.rot6d.*` and `gripper.width`
+//!   repeat features 0–9 ([`fixed_alias`]), and any feature whose values equal
+//!   an earlier feature's bit for bit on every training sample is a copy too;
+//! - a feature constant over the training set (std ≤ [`CONSTANT_STD`], e.g. the
+//!   one-hot task id of a single-task dataset) is left out;
+//! - proprio masking zeroes every network input that carries the absolute TCP
+//!   pose ([`FeatureSpec::absolute_tcp`]: features 0–8 and any task
+//!   observation named as a TCP pose), so no copy leaks it.
+//!
+//! Checkpoints written before the input layout existed read every feature and
+//! mask [`PROPRIO_RANGE`] ([`InputLayout::all`]).
 
 use std::ops::Range;
 
@@ -45,6 +65,148 @@ pub const FIXED_FEATURE_NAMES: [&str; TASK_OBS_START] = [
     "tcp_rot6d_5",
     "gripper_width",
 ];
+
+/// Population std (in the feature's SI unit) at or below which a feature
+/// counts as constant over the training set and is left out of the network
+/// input.
+pub const CONSTANT_STD: f64 = 1e-6;
+
+/// Task-observation names that carry the absolute TCP pose (the simulator's
+/// `TaskObs` layout spells them `tcp.pos.{x,y,z}` and `tcp.rot6d.{0..5}`):
+/// the index of the fixed feature they repeat, or `None`. `gripper.width`
+/// maps to [`GRIPPER_WIDTH_INDEX`].
+pub fn fixed_alias(task_obs_name: &str) -> Option<usize> {
+    let n = task_obs_name;
+    let axis = |s: &str| match s {
+        "x" => Some(0),
+        "y" => Some(1),
+        "z" => Some(2),
+        _ => None,
+    };
+    if let Some(a) = n.strip_prefix("tcp.pos.").or_else(|| n.strip_prefix("tcp_pos_")) {
+        return axis(a);
+    }
+    if let Some(k) = n
+        .strip_prefix("tcp.rot6d.")
+        .or_else(|| n.strip_prefix("tcp_rot6d_"))
+    {
+        return match k.parse::<usize>() {
+            Ok(k) if k < 6 => Some(3 + k),
+            _ => None,
+        };
+    }
+    match n {
+        "gripper.width" | "gripper_width" => Some(GRIPPER_WIDTH_INDEX),
+        _ => None,
+    }
+}
+
+/// Why a feature was left out of the network input.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "reason")]
+pub enum DropReason {
+    /// The same quantity as an earlier, kept feature.
+    Duplicate {
+        /// The kept feature's name.
+        of: String,
+    },
+    /// Constant over the training set (std ≤ [`CONSTANT_STD`]).
+    Constant {
+        /// Its value (the training-set mean).
+        value: f32,
+    },
+}
+
+/// A feature left out of the network input.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DroppedFeature {
+    /// Its name ([`FeatureSpec::names`]).
+    pub name: String,
+    /// Why.
+    #[serde(flatten)]
+    pub reason: DropReason,
+}
+
+/// Which of the features of a [`FeatureSpec`] enter the network, in which
+/// order, and which of those proprio masking zeroes (see the module docs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputLayout {
+    /// Feature indices ([`FeatureSpec::names`] order) of the network inputs,
+    /// in network-input order (increasing).
+    pub indices: Vec<usize>,
+    /// Network-input positions that carry the absolute TCP pose (zeroed by
+    /// proprio masking).
+    pub masked: Vec<usize>,
+    /// The features left out, with why.
+    pub dropped: Vec<DroppedFeature>,
+}
+
+impl InputLayout {
+    /// Every feature of `spec`, masking [`PROPRIO_RANGE`]: the layout of
+    /// checkpoints written before input layouts existed.
+    pub fn all(spec: &FeatureSpec) -> Self {
+        Self {
+            indices: (0..spec.dim()).collect(),
+            masked: PROPRIO_RANGE.collect(),
+            dropped: Vec::new(),
+        }
+    }
+
+    /// Number of network inputs.
+    pub fn dim(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// The names of the network inputs, in order.
+    pub fn names(&self, spec: &FeatureSpec) -> Vec<String> {
+        let all = spec.names();
+        self.indices
+            .iter()
+            .map(|&i| all.get(i).cloned().unwrap_or_else(|| format!("feature {i}")))
+            .collect()
+    }
+
+    /// Check the layout against `spec`: indices increasing and in range,
+    /// masked positions in range.
+    pub fn validate(&self, spec: &FeatureSpec) -> Result<()> {
+        let d = spec.dim();
+        if self.indices.is_empty()
+            || self.indices.windows(2).any(|w| w[0] >= w[1])
+            || self.indices.last().is_some_and(|&i| i >= d)
+        {
+            return Err(Error::shape(
+                "input layout indices",
+                format!("increasing feature indices below {d}"),
+                format!("{:?}", self.indices),
+            ));
+        }
+        if self.masked.iter().any(|&m| m >= self.indices.len()) {
+            return Err(Error::shape(
+                "input layout masked positions",
+                format!("positions below {}", self.indices.len()),
+                format!("{:?}", self.masked),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Copy the network inputs out of a full feature vector `features`
+    /// (length [`FeatureSpec::dim`]) into `out` (length [`InputLayout::dim`]).
+    #[inline]
+    pub fn gather(&self, features: &[f32], out: &mut [f32]) {
+        for (o, &i) in out.iter_mut().zip(&self.indices) {
+            *o = features[i];
+        }
+    }
+
+    /// Zero the masked positions of a (normalised) network input.
+    #[inline]
+    pub fn mask(&self, input: &mut [f32]) {
+        for &m in &self.masked {
+            input[m] = 0.0;
+        }
+    }
+}
 
 /// The feature layout of a policy's observation vector (see the module docs):
 /// the fixed TCP pose and gripper features followed by the named task
@@ -78,6 +240,22 @@ impl FeatureSpec {
             .iter()
             .map(|s| s.to_string())
             .chain(self.task_obs_names.iter().map(|n| format!("task/{n}")))
+            .collect()
+    }
+
+    /// Whether each feature ([`FeatureSpec::names`] order) carries the
+    /// absolute TCP pose: features 0–8 ([`PROPRIO_RANGE`]) and every task
+    /// observation whose name [`fixed_alias`] maps into that range. Proprio
+    /// masking covers all of them.
+    pub fn absolute_tcp(&self) -> Vec<bool> {
+        PROPRIO_RANGE
+            .map(|_| true)
+            .chain([false])
+            .chain(
+                self.task_obs_names
+                    .iter()
+                    .map(|n| fixed_alias(n).is_some_and(|i| PROPRIO_RANGE.contains(&i))),
+            )
             .collect()
     }
 

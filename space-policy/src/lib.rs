@@ -5,7 +5,9 @@
 //! [`Executor`](space_core::exec::Executor) runs the first 4 and re-plans).
 //! Each action is 6-D — a Cartesian state delta `p_{t+1} ⊖ p_t` (SPACE, the
 //! default) or the recorded controller command (the baseline), chosen per
-//! training [`Source`] — plus an absolute gripper target in [0, 1].
+//! training [`Source`] — plus a gripper target: by default an open/close
+//! decision (a logit trained with binary cross-entropy, acted on as exactly
+//! 0.0 or 1.0; [`GripperHead`]).
 //!
 //! - [`Trainer`]: splits each source by episode into train and validation,
 //!   builds the chunk samples (padded and masked past the end of an
@@ -63,12 +65,13 @@
 //! # Limitations
 //!
 //! - State-based only: no images, no language conditioning, no
-//!   observation history; the feature layout is fixed ([`features`]), and
+//!   observation history; the feature layout is fixed ([`features`]; the
+//!   trainer leaves duplicated and constant features out of the network), and
 //!   anything scene-specific must come through the step's `task_obs`.
 //! - One MLP family (Linear → optional LayerNorm → ReLU/GELU(tanh)/tanh); no
 //!   dropout, no diffusion or transformer heads; GELU is the tanh
 //!   approximation.
-//! - The loss is masked MSE in normalised units with one action normaliser
+//! - The motion loss is masked MSE in normalised units with one action normaliser
 //!   shared by every chunk step and source (a command source and a delta
 //!   source of very different scales share its statistics).
 //! - Training data lives in memory (every sample's features and chunk).
@@ -94,9 +97,9 @@ pub mod train;
 
 pub use data::{Source, ACTION_DIM};
 pub use error::{Error, Result};
-pub use features::{FeatureSpec, Observation, PROPRIO_RANGE};
+pub use features::{DropReason, DroppedFeature, FeatureSpec, InputLayout, Observation, PROPRIO_RANGE};
 pub use mlp::{Activation, Mlp, MlpConfig};
 pub use norm::Normalizer;
 pub use optim::{OptimizerConfig, OptimizerKind};
-pub use policy::{MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
+pub use policy::{GripperHead, MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
 pub use train::{EpochRecord, History, ModelConfig, StepStats, TrainConfig, Trainer};

@@ -99,6 +99,11 @@ impl Moments {
         self.m2[i] += d * (x - self.mean[i]);
     }
 
+    /// Mean and population std (unfloored) of feature `i`; `None` without samples.
+    pub(crate) fn stats(&self, i: usize) -> Option<(f64, f64)> {
+        (self.n[i] > 0.0).then(|| (self.mean[i], (self.m2[i] / self.n[i]).sqrt()))
+    }
+
     /// The normaliser: population std floored at `floor`; features with no
     /// samples get mean 0, std 1.
     pub(crate) fn finish(&self, floor: f64) -> Normalizer {

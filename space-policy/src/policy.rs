@@ -5,15 +5,47 @@ use serde::{Deserialize, Serialize};
 use space_core::{Action, ActionTarget, Policy, RotationConvention, Vec6};
 
 use crate::data::ACTION_DIM;
-use crate::features::{FeatureSpec, PROPRIO_RANGE};
+use crate::features::{FeatureSpec, InputLayout};
 use crate::mlp::{InferenceScratch, Mlp, MlpConfig};
 use crate::norm::Normalizer;
 use crate::{Error, Result};
 
+/// What the gripper channel of each action is and how it is trained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperHead {
+    /// An open/close classifier (the trainer's default): the target of every
+    /// chunk step becomes a label (closed when the target is > 0.5), the
+    /// network's gripper output is a logit trained with binary cross-entropy,
+    /// and the policy acts with exactly 0.0 (open) or 1.0 (closed):
+    /// closed when `sigmoid(logit) > 0.5`.
+    Classifier,
+    /// The absolute target in [0, 1] regressed with the motion (standardised,
+    /// MSE) and clamped into [0, 1] at execution: checkpoints written before
+    /// the head was recorded.
+    Regression,
+}
+
+impl GripperHead {
+    /// The head of a checkpoint that does not name one (regression).
+    pub fn legacy() -> Self {
+        GripperHead::Regression
+    }
+
+    /// The name as written in `model.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            GripperHead::Classifier => "classifier",
+            GripperHead::Regression => "regression",
+        }
+    }
+}
+
 /// Everything about a policy besides its weights (stored in `model.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PolicyMeta {
-    /// The network's shape (`input_dim = features.dim()`, `output_dim = horizon × 7`).
+    /// The network's shape (`input_dim` = the input layout's width,
+    /// `output_dim = horizon × 7`).
     pub mlp: MlpConfig,
     /// Chunk length H.
     pub horizon: usize,
@@ -21,13 +53,23 @@ pub struct PolicyMeta {
     pub target: ActionTarget,
     /// How the rotation part of each action is written.
     pub rotation_convention: RotationConvention,
-    /// The observation layout.
+    /// The observation layout (what callers write).
     pub features: FeatureSpec,
-    /// Observation normaliser (`features.dim()` entries).
+    /// Which features enter the network and which of them masking zeroes;
+    /// `None` (checkpoints written before it was recorded): every feature,
+    /// masking [`crate::PROPRIO_RANGE`] ([`InputLayout::all`]).
+    #[serde(default)]
+    pub input: Option<InputLayout>,
+    /// Observation normaliser (one entry per network input).
     pub obs_normalizer: Normalizer,
-    /// Action normaliser (7 entries: 6-D motion and gripper), shared by every chunk step.
+    /// Action normaliser (7 entries: 6-D motion and gripper), shared by every
+    /// chunk step; the identity on the gripper channel for the classifier head.
     pub action_normalizer: Normalizer,
-    /// Zero the absolute TCP pose features after normalisation at inference
+    /// What the gripper channel is; checkpoints that do not name it
+    /// regressed it ([`GripperHead::legacy`]).
+    #[serde(default = "GripperHead::legacy")]
+    pub gripper_head: GripperHead,
+    /// Zero the absolute TCP pose inputs after normalisation at inference
     /// (true when every training source was proprio-masked).
     pub mask_proprio: bool,
     /// How the policy was trained, when it was.
@@ -35,10 +77,24 @@ pub struct PolicyMeta {
 }
 
 impl PolicyMeta {
+    /// The input layout ([`PolicyMeta::input`], or every feature when it is `None`).
+    pub fn input_layout(&self) -> InputLayout {
+        self.input
+            .clone()
+            .unwrap_or_else(|| InputLayout::all(&self.features))
+    }
+
+    /// The names of the network inputs, in order.
+    pub fn input_names(&self) -> Vec<String> {
+        self.input_layout().names(&self.features)
+    }
+
     /// Check that the parts fit together.
     pub fn validate(&self) -> Result<()> {
         self.mlp.validate()?;
-        let d = self.features.dim();
+        let layout = self.input_layout();
+        layout.validate(&self.features)?;
+        let d = layout.dim();
         if self.mlp.input_dim != d {
             return Err(Error::shape(
                 "network input (feature count)",
@@ -68,7 +124,21 @@ impl PolicyMeta {
             ));
         }
         self.obs_normalizer.validate()?;
-        self.action_normalizer.validate()
+        self.action_normalizer.validate()?;
+        let g = ACTION_DIM - 1;
+        if self.gripper_head == GripperHead::Classifier
+            && (self.action_normalizer.mean[g] != 0.0 || self.action_normalizer.std[g] != 1.0)
+        {
+            return Err(Error::invalid(
+                "action_normalizer",
+                format!(
+                    "gripper mean {} std {}",
+                    self.action_normalizer.mean[g], self.action_normalizer.std[g]
+                ),
+                "the classifier gripper head needs mean 0, std 1 on the gripper channel (its output is a logit)",
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -129,6 +199,7 @@ pub struct SourceInfo {
 #[derive(Clone, Debug)]
 pub struct MlpPolicy {
     meta: PolicyMeta,
+    layout: InputLayout,
     mlp: Mlp,
     scratch: InferenceScratch,
     x: Vec<f32>,
@@ -146,10 +217,12 @@ impl MlpPolicy {
                 format!("{:?}", mlp.config()),
             ));
         }
+        let layout = meta.input_layout();
         Ok(Self {
             scratch: InferenceScratch::for_mlp(&mlp),
-            x: vec![0.0; meta.features.dim()],
+            x: vec![0.0; layout.dim()],
             y: vec![0.0; meta.mlp.output_dim],
+            layout,
             meta,
             mlp,
         })
@@ -176,6 +249,23 @@ impl MlpPolicy {
         &self.meta.features
     }
 
+    /// Which features enter the network (see [`crate::features`]).
+    pub fn input_layout(&self) -> &InputLayout {
+        &self.layout
+    }
+
+    /// The network input for raw features `features`: the input layout's
+    /// features, normalised and (when masking is on) masked, into `out`
+    /// ([`InputLayout::dim`] long). Does not allocate.
+    pub fn network_input(&mut self, features: &[f32], out: &mut [f32]) -> Result<()> {
+        if out.len() != self.x.len() {
+            return Err(Error::shape("network input buffer", self.x.len(), out.len()));
+        }
+        self.prepare(features)?;
+        out.copy_from_slice(&self.x);
+        Ok(())
+    }
+
     /// Turn inference-time proprio masking on or off (e.g. off when
     /// deploying on the unmasked embodiment of a co-trained policy, which is
     /// the default that training picks).
@@ -184,7 +274,11 @@ impl MlpPolicy {
     }
 
     /// The raw (denormalised) chunk for raw features `features`: `H × 7`
-    /// values into `out`, each row `[motion (6); gripper]`. Does not allocate.
+    /// values into `out`, each row `[motion (6); gripper]`. The gripper value
+    /// is the regressed target (unclamped) for [`GripperHead::Regression`]
+    /// and the probability of "closed", `sigmoid(logit)`, for
+    /// [`GripperHead::Classifier`] ([`Policy::act`] thresholds it at 0.5).
+    /// Does not allocate.
     pub fn predict(&mut self, features: &[f32], out: &mut [f32]) -> Result<()> {
         if out.len() != self.y.len() {
             return Err(Error::shape(
@@ -195,22 +289,40 @@ impl MlpPolicy {
         }
         self.run(features)?;
         out.copy_from_slice(&self.y);
+        if self.meta.gripper_head == GripperHead::Classifier {
+            for row in out.chunks_exact_mut(ACTION_DIM) {
+                row[ACTION_DIM - 1] = sigmoid(row[ACTION_DIM - 1]);
+            }
+        }
         Ok(())
     }
 
     /// Normalise, mask, forward and denormalise into `self.y`.
     fn run(&mut self, features: &[f32]) -> Result<()> {
+        self.prepare(features)?;
         let Self {
             meta,
             mlp,
             scratch,
             x,
             y,
+            ..
         } = self;
-        if features.len() != x.len() {
+        mlp.forward_one(x, scratch, y)?;
+        meta.action_normalizer.denormalize(y);
+        Ok(())
+    }
+
+    /// Check the raw features, gather the network inputs, normalise and mask
+    /// them into `self.x`.
+    fn prepare(&mut self, features: &[f32]) -> Result<()> {
+        let Self {
+            meta, layout, x, ..
+        } = self;
+        if features.len() != meta.features.dim() {
             return Err(Error::shape(
                 "observation features",
-                x.len(),
+                meta.features.dim(),
                 features.len(),
             ));
         }
@@ -225,13 +337,11 @@ impl MlpPolicy {
                 reason: "non-finite input: the policy does not act on it".into(),
             });
         }
-        x.copy_from_slice(features);
+        layout.gather(features, x);
         meta.obs_normalizer.normalize(x);
         if meta.mask_proprio {
-            x[PROPRIO_RANGE].fill(0.0);
+            layout.mask(x);
         }
-        mlp.forward_one(x, scratch, y)?;
-        meta.action_normalizer.denormalize(y);
         Ok(())
     }
 
@@ -283,10 +393,40 @@ impl<O: AsRef<[f32]>> Policy<O> for MlpPolicy {
                 },
             });
         }
+        let head = self.meta.gripper_head;
         for (a, row) in chunk.iter_mut().zip(self.y.chunks_exact(ACTION_DIM)) {
             a.motion = Vec6::from_fn(|i, _| row[i] as f64);
-            a.gripper = (row[6] as f64).clamp(0.0, 1.0);
+            a.gripper = gripper_target(head, row[ACTION_DIM - 1]);
         }
         Ok(())
+    }
+}
+
+/// The logistic function `1 / (1 + e^(−z))`, without overflow for large |z|.
+#[inline]
+pub fn sigmoid(z: f32) -> f32 {
+    if z >= 0.0 {
+        1.0 / (1.0 + (-z).exp())
+    } else {
+        let e = z.exp();
+        e / (1.0 + e)
+    }
+}
+
+/// The gripper target a policy acts with for the network's (denormalised)
+/// gripper output `y`: for the classifier (`y` a logit), exactly 1.0
+/// (closed) when `sigmoid(y) > 0.5`, else 0.0 (open); for regression, `y`
+/// clamped into [0, 1].
+#[inline]
+pub fn gripper_target(head: GripperHead, y: f32) -> f64 {
+    match head {
+        GripperHead::Classifier => {
+            if sigmoid(y) > 0.5 {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        GripperHead::Regression => (y as f64).clamp(0.0, 1.0),
     }
 }

@@ -146,7 +146,35 @@ fn save_then_load_gives_bit_identical_outputs() {
     assert!(json.contains("\"tcp_rot6d_5\""));
     let st = std::fs::read(dir.path().join("model.safetensors")).unwrap();
     let st = safetensors::SafeTensors::deserialize(&st).unwrap();
-    assert_eq!(st.tensor("net.0.weight").unwrap().shape(), &[48, 18]);
+    // the toy arm only yaws and never moves its fingers: rot6d 2 and 5 and
+    // the gripper width are constant and rot6d 3 repeats rot6d 1 bit for
+    // bit, so they stay out of the network (and the JSON says so)
+    let layout = p1.input_layout().clone();
+    let dropped: Vec<&str> = layout.dropped.iter().map(|d| d.name.as_str()).collect();
+    assert_eq!(
+        dropped,
+        ["tcp_rot6d_2", "tcp_rot6d_3", "tcp_rot6d_5", "gripper_width"]
+    );
+    assert_eq!(
+        layout.dropped[1].reason,
+        space_policy::DropReason::Duplicate {
+            of: "tcp_rot6d_1".into()
+        }
+    );
+    assert_eq!(st.tensor("net.0.weight").unwrap().shape(), &[48, 14]);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let names: Vec<&str> = v["feature_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(names, p1.meta().input_names());
+    assert_eq!(names.len(), 14);
+    assert!(!names.contains(&"tcp_rot6d_3"));
+    assert_eq!(v["observation_feature_names"].as_array().unwrap().len(), 18);
+    assert_eq!(v["input"]["dropped"][3]["reason"], "constant");
+    assert_eq!(v["gripper_head"], "classifier");
     assert_eq!(st.tensor("net.1.weight").unwrap().shape(), &[48]); // LayerNorm
     assert_eq!(st.tensor("net.6.weight").unwrap().shape(), &[112, 48]);
 }
@@ -260,13 +288,13 @@ fn corrupt_or_mismatched_checkpoints_are_reported_with_the_file() {
     // future format version
     std::fs::write(
         &json,
-        good_j.replace("\"format_version\": 1", "\"format_version\": 7"),
+        good_j.replace("\"format_version\": 2", "\"format_version\": 7"),
     )
     .unwrap();
     let err = MlpPolicy::load(d).unwrap_err();
     assert!(
         err.to_string()
-            .contains("format_version: expected 1, found 7"),
+            .contains("format_version: expected 1 to 2, found 7"),
         "{err}"
     );
 

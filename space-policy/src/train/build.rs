@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use super::{History, Shard, SourceFingerprint, TrainConfig, Trainer};
 use crate::checkpoint;
 use crate::data::{fit_normalizers, SampleSet, Source, ACTION_DIM};
-use crate::features::FeatureSpec;
+use crate::features::{FeatureSpec, InputLayout};
 use crate::mlp::{Mlp, MlpConfig};
 use crate::norm::Normalizer;
 use crate::optim::AdamState;
@@ -62,8 +62,10 @@ struct Split {
     infos: Vec<SourceInfo>,
 }
 
-/// The fitted normalisers and the fingerprint of the normalised data.
+/// The fitted input layout and normalisers and the fingerprint of the
+/// normalised data.
 struct Normalised {
+    layout: InputLayout,
     obs_norm: Normalizer,
     act_norm: Normalizer,
     fingerprint: Vec<SourceFingerprint>,
@@ -89,10 +91,11 @@ impl Trainer {
         } = split_sources(&config, &sources, &spec, conv)?;
         let batch_counts = apportion_batch(&config, &sources, &mut infos)?;
         let Normalised {
+            layout,
             obs_norm,
             act_norm,
             fingerprint,
-        } = normalise(&config, &sources, &spec, &mut train, &mut val);
+        } = normalise(&config, &sources, &spec, &mut train, &mut val)?;
         let target = config.policy_target.unwrap_or(
             if sources.iter().any(|s| s.target == ActionTarget::Command) {
                 ActionTarget::Command
@@ -103,7 +106,7 @@ impl Trainer {
         let mask_at_inference = config
             .mask_proprio_at_inference
             .unwrap_or(sources.iter().all(|s| s.proprio_mask));
-        let mlp = build_network(&config, &spec)?;
+        let mlp = build_network(&config, layout.dim())?;
         let tensors = mlp.tensors().to_vec();
         let adam = AdamState::new(mlp.num_params());
         let Sampler {
@@ -127,6 +130,7 @@ impl Trainer {
             batch: Vec::with_capacity(config.batch_size),
             config,
             spec,
+            layout,
             conv,
             target,
             mask_at_inference,
@@ -295,25 +299,32 @@ fn apportion_batch(
     Ok(batch_counts)
 }
 
-/// Fit the normalisers on the training sets, normalise every set in place
-/// and fingerprint the normalised data.
+/// Fit the input layout and the normalisers on the training sets, keep the
+/// network inputs of every set and normalise it in place, and fingerprint
+/// the normalised data.
 fn normalise(
     config: &TrainConfig,
     sources: &[Source],
     spec: &FeatureSpec,
     train: &mut [SampleSet],
     val: &mut [SampleSet],
-) -> Normalised {
+) -> Result<Normalised> {
     let h = config.horizon;
     let masked: Vec<bool> = sources.iter().map(|s| s.proprio_mask).collect();
-    let d = spec.dim();
     let pairs: Vec<(&SampleSet, bool)> = train.iter().zip(masked.iter().copied()).collect();
-    let (obs_norm, act_norm) =
-        fit_normalizers(&pairs, d, h, config.obs_std_floor, config.action_std_floor);
+    let g = config.gripper_head;
+    let (layout, obs_norm, act_norm) = fit_normalizers(
+        &pairs,
+        spec,
+        h,
+        config.obs_std_floor,
+        config.action_std_floor,
+        g,
+    )?;
     let mut fingerprint = Vec::new();
     for (i, s) in sources.iter().enumerate() {
-        train[i].normalize(&obs_norm, &act_norm, masked[i]);
-        val[i].normalize(&obs_norm, &act_norm, masked[i]);
+        train[i].normalize(&layout, &obs_norm, &act_norm, masked[i], g);
+        val[i].normalize(&layout, &obs_norm, &act_norm, masked[i], g);
         let mut bytes = checkpoint::f32_bytes(&train[i].obs);
         bytes.extend(checkpoint::f32_bytes(&train[i].act));
         bytes.extend(checkpoint::f32_bytes(&val[i].obs));
@@ -325,16 +336,16 @@ fn normalise(
             data_fnv1a64: checkpoint::fnv1a64(&bytes),
         });
     }
-    Normalised {
+    Ok(Normalised {
+        layout,
         obs_norm,
         act_norm,
         fingerprint,
-    }
+    })
 }
 
-/// Initialise the network (ChaCha8 stream 0 of the seed).
-fn build_network(config: &TrainConfig, spec: &FeatureSpec) -> Result<Mlp> {
-    let d = spec.dim();
+/// Initialise the network of `d` inputs (ChaCha8 stream 0 of the seed).
+fn build_network(config: &TrainConfig, d: usize) -> Result<Mlp> {
     let h = config.horizon;
     let mlp = Mlp::new(
         MlpConfig {

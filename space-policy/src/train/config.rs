@@ -7,6 +7,7 @@ use space_core::{ActionTarget, RangeSpec, RotationConvention};
 
 use crate::mlp::Activation;
 use crate::optim::OptimizerConfig;
+use crate::policy::GripperHead;
 use crate::{Error, Result};
 
 /// The network's hidden layers (its input and output widths follow from the data).
@@ -87,6 +88,11 @@ pub struct TrainConfig {
     /// Inference-time proprio masking; `None` (default) = on when every
     /// source is masked.
     pub mask_proprio_at_inference: Option<bool>,
+    /// How the gripper channel is learnt. Default
+    /// [`GripperHead::Classifier`] (binary cross-entropy on open/close
+    /// labels, thresholded at execution); [`GripperHead::Regression`] is the
+    /// earlier standardised MSE on the target.
+    pub gripper_head: GripperHead,
 }
 
 impl Default for TrainConfig {
@@ -106,6 +112,7 @@ impl Default for TrainConfig {
             rotation_convention: None,
             policy_target: None,
             mask_proprio_at_inference: None,
+            gripper_head: GripperHead::Classifier,
         }
     }
 }

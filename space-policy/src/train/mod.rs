@@ -1,4 +1,6 @@
-//! The trainer: split, normalise, balanced co-training batches, masked MSE,
+//! The trainer: split, normalise, balanced co-training batches, masked MSE
+//! on the motion channels and binary cross-entropy on the gripper logit
+//! (or MSE on a regressed gripper, [`GripperHead`](crate::policy::GripperHead)),
 //! Adam/AdamW with warm-up + cosine decay and clipping, validation,
 //! checkpoints and resume.
 //!
@@ -31,11 +33,11 @@ use rand_chacha::ChaCha8Rng;
 use space_core::{ActionTarget, RotationConvention};
 
 use crate::data::{SampleSet, ACTION_DIM};
-use crate::features::FeatureSpec;
+use crate::features::{FeatureSpec, InputLayout};
 use crate::mlp::{Mlp, TensorInfo, Workspace};
 use crate::norm::Normalizer;
 use crate::optim::{sum_squares, AdamState, CHUNK};
-use crate::policy::{MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
+use crate::policy::{sigmoid, GripperHead, MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
 use crate::{Error, Result};
 
 use build::shuffle;
@@ -45,7 +47,9 @@ use resume::SourceFingerprint;
 /// What one optimiser step did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepStats {
-    /// Masked MSE of the batch (normalised units), before the update.
+    /// Mean masked loss of the batch per action channel, before the update:
+    /// squared error in normalised units on the motion channels, binary
+    /// cross-entropy (nats) on a classifier gripper.
     pub loss: f64,
     /// Global gradient L2 norm before clipping.
     pub grad_norm: f64,
@@ -62,11 +66,11 @@ pub struct EpochRecord {
     pub step: u64,
     /// Learning rate of its last step.
     pub lr: f64,
-    /// Mean batch loss over the epoch (masked MSE, normalised units).
+    /// Mean batch loss over the epoch (as [`StepStats::loss`]).
     pub train_loss: f64,
     /// Mean gradient norm before clipping.
     pub grad_norm: f64,
-    /// Masked MSE over every validation sample, `None` without validation data.
+    /// Loss over every validation sample (as [`StepStats::loss`]), `None` without validation data.
     pub val_loss: Option<f64>,
     /// Validation loss per source (in [`History::sources`] order).
     pub val_loss_per_source: Vec<Option<f64>>,
@@ -110,6 +114,7 @@ struct Shard {
 pub struct Trainer {
     config: TrainConfig,
     spec: FeatureSpec,
+    layout: InputLayout,
     conv: RotationConvention,
     target: ActionTarget,
     mask_at_inference: bool,
@@ -156,6 +161,11 @@ impl Trainer {
         &self.spec
     }
 
+    /// Which features enter the network (fitted on the training split).
+    pub fn input_layout(&self) -> &InputLayout {
+        &self.layout
+    }
+
     /// What each source contributes (sizes, batch share, validation episodes).
     pub fn sources(&self) -> &[SourceInfo] {
         &self.infos
@@ -192,7 +202,8 @@ impl Trainer {
         &self.history
     }
 
-    /// The observation and action normalisers fitted on the training split.
+    /// The observation normaliser (one entry per network input) and the
+    /// action normaliser fitted on the training split.
     pub fn normalizers(&self) -> (&Normalizer, &Normalizer) {
         (&self.obs_norm, &self.act_norm)
     }
@@ -216,7 +227,8 @@ impl Trainer {
         let lr = self.config.optimizer.lr_at(self.step, self.total_steps());
         self.draw_batch();
         let h = self.config.horizon;
-        let d = self.spec.dim();
+        let d = self.layout.dim();
+        let head = self.config.gripper_head;
         let valid: u64 = self
             .batch
             .iter()
@@ -233,7 +245,8 @@ impl Trainer {
             let job = |(k, shard): (usize, &mut Shard)| {
                 let lo = k * b / t;
                 let hi = (k + 1) * b / t;
-                run_shard(shard, mlp, sets, &batch[lo..hi], d, h, inv_count, true);
+                let rows = &batch[lo..hi];
+                run_shard(shard, mlp, sets, rows, (d, h, head), inv_count, true);
             };
             match &self.pool {
                 Some(pool) => {
@@ -300,14 +313,14 @@ impl Trainer {
         })
     }
 
-    /// Masked MSE over every validation sample: overall and per source
+    /// Mean masked loss (as [`StepStats::loss`]) over every validation sample: overall and per source
     /// (`None` where there is no validation sample).
     pub fn validation_loss(&mut self) -> (Option<f64>, Vec<Option<f64>>) {
         let (sse, cnt, per) = self.evaluate(false);
         (if cnt > 0.0 { Some(sse / cnt) } else { None }, per)
     }
 
-    /// Masked MSE over every training sample (no update).
+    /// Mean masked loss (as [`StepStats::loss`]) over every training sample (no update).
     pub fn training_set_loss(&mut self) -> f64 {
         let (sse, cnt, _) = self.evaluate(true);
         sse / cnt.max(1.0)
@@ -316,7 +329,8 @@ impl Trainer {
     fn evaluate(&mut self, training_set: bool) -> (f64, f64, Vec<Option<f64>>) {
         const ROWS: usize = 512;
         let h = self.config.horizon;
-        let d = self.spec.dim();
+        let d = self.layout.dim();
+        let head = self.config.gripper_head;
         let sets = if training_set { &self.train } else { &self.val };
         let shard = &mut self.shards[0];
         let mut per = Vec::new();
@@ -329,7 +343,7 @@ impl Trainer {
                 let end = (start + ROWS).min(set.n);
                 idx.clear();
                 idx.extend((start..end).map(|i| (s as u32, i as u32)));
-                run_shard(shard, &self.mlp, sets, &idx, d, h, 1.0, false);
+                run_shard(shard, &self.mlp, sets, &idx, (d, h, head), 1.0, false);
                 sse += shard.sse;
                 cnt += set.valid[start..end].iter().map(|v| *v as f64).sum::<f64>()
                     * ACTION_DIM as f64;
@@ -391,8 +405,10 @@ impl Trainer {
             target: self.target,
             rotation_convention: self.conv,
             features: self.spec.clone(),
+            input: Some(self.layout.clone()),
             obs_normalizer: self.obs_norm.clone(),
             action_normalizer: self.act_norm.clone(),
+            gripper_head: self.config.gripper_head,
             mask_proprio: self.mask_at_inference,
             training: Some(TrainingInfo {
                 sources: self.infos.clone(),
@@ -414,20 +430,33 @@ impl Trainer {
     }
 }
 
+/// The binary cross-entropy of logit `z` against label `t` (0 or 1) and its
+/// derivative in `z`: `softplus(z) − t z` (= `−t ln σ(z) − (1 − t) ln(1 − σ(z))`),
+/// written `max(z, 0) − t z + ln(1 + e^(−|z|))` so that no exponential
+/// overflows, and `σ(z) − t`.
+#[inline]
+pub(crate) fn bce_with_logit(z: f32, t: f32) -> (f32, f32) {
+    let loss = z.max(0.0) - t * z + (-z.abs()).exp().ln_1p();
+    (loss, sigmoid(z) - t)
+}
+
 /// Gather the rows of `idx`, run the forward pass, accumulate the masked
-/// squared error into `shard.sse` and (if `backward`) the gradient into
-/// `shard.grad`, with `dL/dy = 2 · mask · (y − t) · inv_count`.
+/// loss into `shard.sse` and (if `backward`) the gradient into `shard.grad`:
+/// on each motion channel the squared error, `dL/dy = 2 · mask · (y − t) ·
+/// inv_count`; on a classifier gripper channel the binary cross-entropy of
+/// the logit, `dL/dy = mask · (σ(y) − t) · inv_count` (a regressed gripper
+/// is a motion-like channel). `dims` = (input width, horizon, gripper head).
 #[allow(clippy::too_many_arguments)]
 fn run_shard(
     shard: &mut Shard,
     mlp: &Mlp,
     sets: &[SampleSet],
     idx: &[(u32, u32)],
-    d: usize,
-    h: usize,
+    dims: (usize, usize, GripperHead),
     inv_count: f32,
     backward: bool,
 ) {
+    let (d, h, head) = dims;
     let rows = idx.len();
     let o = h * ACTION_DIM;
     shard.sse = 0.0;
@@ -449,6 +478,12 @@ fn run_shard(
         shard.m[r * h..(r + 1) * h].copy_from_slice(&set.mask[i * h..(i + 1) * h]);
     }
     let y = mlp.forward(&shard.x, rows, &mut shard.ws);
+    let classifier = head == GripperHead::Classifier;
+    let motion = if classifier {
+        ACTION_DIM - 1
+    } else {
+        ACTION_DIM
+    };
     let mut sse = 0.0f64;
     for (((yr, tr), mr), dr) in y
         .chunks_exact(ACTION_DIM)
@@ -457,15 +492,271 @@ fn run_shard(
         .zip(shard.dy.chunks_exact_mut(ACTION_DIM))
     {
         let mut s = 0.0f32;
-        for j in 0..ACTION_DIM {
+        for j in 0..motion {
             let e = (yr[j] - tr[j]) * mr;
             s += e * e;
             dr[j] = 2.0 * e * inv_count;
+        }
+        if classifier {
+            let g = ACTION_DIM - 1;
+            let (l, dl) = bce_with_logit(yr[g], tr[g]);
+            s += mr * l;
+            dr[g] = mr * dl * inv_count;
         }
         sse += s as f64;
     }
     shard.sse = sse;
     if backward {
         mlp.backward(&shard.x, rows, &shard.dy, &mut shard.ws, &mut shard.grad);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Source;
+    use crate::toy::{reach_episodes, ToyConfig};
+    use crate::ModelConfig;
+    use space_core::dataset::{read_episodes, Episode};
+    use space_core::Pose;
+
+    /// The cross-entropy and its derivative against the textbook formula and
+    /// a central finite difference (epsilon 1e-3, in f64 around the f32 value).
+    #[test]
+    fn bce_loss_and_gradient_are_correct() {
+        const EPS: f64 = 1e-3;
+        for &t in &[0.0f32, 1.0] {
+            for k in -40..=40 {
+                let z = k as f32 * 0.2;
+                let (l, g) = bce_with_logit(z, t);
+                let p = 1.0 / (1.0 + (-(z as f64)).exp());
+                let want = -(t as f64) * p.ln() - (1.0 - t as f64) * (1.0 - p).ln();
+                assert!((l as f64 - want).abs() < 1e-5, "z {z} t {t}: {l} vs {want}");
+                let f = |z: f64| z.max(0.0) - t as f64 * z + (-z.abs()).exp().ln_1p();
+                let num = (f(z as f64 + EPS) - f(z as f64 - EPS)) / (2.0 * EPS);
+                assert!((g as f64 - num).abs() < 1e-5, "z {z} t {t}: {g} vs {num}");
+                assert!((g as f64 - (p - t as f64)).abs() < 1e-6);
+            }
+            // no overflow far out
+            for z in [-200.0f32, 200.0] {
+                let (l, g) = bce_with_logit(z, t);
+                assert!(l.is_finite() && g.is_finite() && l >= 0.0);
+            }
+        }
+        assert_eq!(bce_with_logit(200.0, 1.0).0, 0.0);
+        assert_eq!(bce_with_logit(-200.0, 1.0).0, 200.0);
+    }
+
+    /// The gradient `run_shard` backpropagates for the classifier gripper and
+    /// the motion channels matches a finite difference of its loss, on the
+    /// output biases (the loss's derivative in the logits) and a hidden weight.
+    #[test]
+    fn shard_gradient_of_the_gripper_logit_matches_finite_differences() {
+        const EPS: f32 = 1e-2;
+        let eps = reach_episodes(&ToyConfig {
+            episodes: 3,
+            steps: 12,
+            ..ToyConfig::default()
+        });
+        let config = TrainConfig {
+            model: ModelConfig {
+                hidden: vec![8],
+                activation: crate::Activation::Tanh,
+                ..ModelConfig::default()
+            },
+            horizon: 3,
+            epochs: 1,
+            batch_size: 8,
+            val_fraction: 0.0,
+            ..TrainConfig::default()
+        };
+        let mut tr = Trainer::new(config, vec![Source::new("arm", eps)]).unwrap();
+        // labels of both classes, and logits away from zero on some rows
+        let set = &tr.train[0];
+        let labels: Vec<f32> = set.act.chunks_exact(ACTION_DIM).map(|a| a[6]).collect();
+        assert!(labels.iter().all(|l| *l == 0.0 || *l == 1.0));
+        assert!(labels.contains(&0.0) && labels.contains(&1.0));
+        let idx: Vec<(u32, u32)> = (0..set.n as u32).map(|i| (0, i)).collect();
+        let dims = (tr.layout.dim(), 3, GripperHead::Classifier);
+        let inv = 1.0 / 50.0;
+        let mut shard = Shard {
+            grad: vec![0.0; tr.mlp.num_params()],
+            ..Shard::default()
+        };
+        run_shard(&mut shard, &tr.mlp, &tr.train, &idx, dims, inv, true);
+        let grad = shard.grad.clone();
+        let out_bias = tr.mlp.tensors().last().unwrap().clone();
+        assert_eq!(out_bias.len(), 3 * ACTION_DIM);
+        let loss_at = |mlp: &Mlp| {
+            let mut s = Shard::default();
+            run_shard(&mut s, mlp, &tr.train, &idx, dims, inv, false);
+            s.sse * inv as f64
+        };
+        let params: Vec<usize> = [6, 13, 20, 0, 3]
+            .iter()
+            .map(|k| out_bias.offset + k)
+            .chain([0, 5])
+            .collect();
+        let mut mlp = tr.mlp.clone();
+        for p in params {
+            let orig = mlp.params()[p];
+            mlp.params_mut()[p] = orig + EPS;
+            let lp = loss_at(&mlp);
+            mlp.params_mut()[p] = orig - EPS;
+            let lm = loss_at(&mlp);
+            mlp.params_mut()[p] = orig;
+            let num = (lp - lm) / (2.0 * EPS as f64);
+            let ana = grad[p] as f64;
+            assert!(
+                (num - ana).abs() <= 1e-4 + 1e-2 * num.abs().max(ana.abs()),
+                "param {p}: analytic {ana} numeric {num}"
+            );
+        }
+        tr.train_step().unwrap();
+    }
+
+    /// A pose `tcp` moved by an amount that depends on `k`.
+    fn moved(tcp: &Pose, k: usize) -> Pose {
+        let f = k as f64;
+        let d = Pose::new(
+            nalgebra::Vector3::new(0.05 + 0.01 * f.sin(), -0.07, 0.03 * f.cos()),
+            nalgebra::UnitQuaternion::from_euler_angles(0.2, -0.1 + 0.01 * f, 0.4),
+        );
+        Pose::new(
+            tcp.position + d.position,
+            d.rotation * tcp.rotation,
+        )
+    }
+
+    /// Move every step's absolute TCP pose, in `tcp_to_base` and in every
+    /// task-observation copy of it, leaving everything else alone.
+    pub(crate) fn perturb_tcp(episodes: &mut [Episode]) {
+        for ep in episodes {
+            let names = ep.meta.task_obs_names.clone();
+            let pos: Vec<usize> = ["tcp.pos.x", "tcp.pos.y", "tcp.pos.z"]
+                .iter()
+                .map(|n| names.iter().position(|m| m == n).unwrap())
+                .collect();
+            let rot: Vec<usize> = (0..6)
+                .map(|k| {
+                    names
+                        .iter()
+                        .position(|m| *m == format!("tcp.rot6d.{k}"))
+                        .unwrap()
+                })
+                .collect();
+            for (t, s) in ep.steps.iter_mut().enumerate() {
+                let p = moved(&s.tcp_to_base, t);
+                for (i, &j) in pos.iter().enumerate() {
+                    s.task_obs[j] = p.position[i];
+                }
+                for (v, &j) in p.rotation_6d().iter().zip(&rot) {
+                    s.task_obs[j] = *v;
+                }
+                s.tcp_to_base = p;
+            }
+        }
+    }
+
+    fn sample_episodes(dir: &str, n: usize) -> Vec<Episode> {
+        let path = format!(
+            "{}/../datasets-sample/{dir}/episodes.mcap",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let mut eps = read_episodes(&path).unwrap();
+        eps.truncate(n);
+        eps
+    }
+
+    /// Co-training FR3 (unmasked) with a masked UR5 source: every UR5
+    /// training sample's network input is what the policy computes for that
+    /// step with masking on, and that input is bit-identical when the step's
+    /// absolute TCP pose is moved, in `tcp_to_base` and in every
+    /// task-observation copy; no quantity enters the network twice.
+    #[test]
+    fn masked_source_inputs_carry_no_absolute_tcp_pose() {
+        let fr3 = sample_episodes("fr3-pnp-box", 4);
+        let ur5 = sample_episodes("ur5-pnp-box", 4);
+        let config = TrainConfig {
+            model: ModelConfig {
+                hidden: vec![16],
+                ..ModelConfig::default()
+            },
+            epochs: 1,
+            batch_size: 16,
+            steps_per_epoch: Some(2),
+            val_fraction: 0.25,
+            ..TrainConfig::default()
+        };
+        let mut tr = Trainer::new(
+            config,
+            vec![
+                Source::new("fr3", fr3.clone()),
+                Source::new("ur5", ur5.clone()).with_proprio_mask(true),
+            ],
+        )
+        .unwrap();
+        tr.train().unwrap();
+        let mut policy = tr.policy();
+        assert!(!policy.meta().mask_proprio, "FR3 is unmasked");
+        policy.set_mask_proprio(true); // deployed on the masked embodiment
+        let spec = policy.feature_spec().clone();
+        let d = tr.layout.dim();
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        // the first UR5 training episode's samples, in order
+        let val_ids = &tr.sources()[1].val_episode_ids;
+        let ep = ur5
+            .iter()
+            .find(|e| !val_ids.contains(&e.meta.episode_id))
+            .unwrap();
+        let mut moved_ep = ep.clone();
+        perturb_tcp(std::slice::from_mut(&mut moved_ep));
+        let mut x = vec![0.0f32; d];
+        let mut x_moved = vec![0.0f32; d];
+        for t in 0..ep.steps.len() - 1 {
+            let raw = spec.observation(&ep.steps[t]).unwrap().features;
+            let raw_moved = spec.observation(&moved_ep.steps[t]).unwrap().features;
+            assert_ne!(raw, raw_moved);
+            policy.network_input(&raw, &mut x).unwrap();
+            policy.network_input(&raw_moved, &mut x_moved).unwrap();
+            assert_eq!(bits(&x), bits(&x_moved), "step {t}");
+            assert_eq!(bits(&x), bits(&tr.train[1].obs[t * d..(t + 1) * d]), "step {t}");
+        }
+        // without masking the pose does reach the network
+        policy.set_mask_proprio(false);
+        let raw = spec.observation(&ep.steps[0]).unwrap().features;
+        let raw_moved = spec.observation(&moved_ep.steps[0]).unwrap().features;
+        policy.network_input(&raw, &mut x).unwrap();
+        policy.network_input(&raw_moved, &mut x_moved).unwrap();
+        assert_ne!(bits(&x), bits(&x_moved));
+        // one copy of each quantity, no constant one
+        let names = tr.layout.names(&tr.spec);
+        let mut seen = std::collections::HashSet::new();
+        assert!(names.iter().all(|n| seen.insert(n.clone())), "{names:?}");
+        for n in &names {
+            assert!(!n.starts_with("task/tcp."), "{n} repeats the fixed TCP pose");
+            assert!(n != "task/gripper.width", "{n} repeats gripper_width");
+            assert!(!n.starts_with("task/task."), "{n}: one task, a constant id");
+        }
+        let dropped: Vec<&str> = tr.layout.dropped.iter().map(|f| f.name.as_str()).collect();
+        for n in ["task/tcp.pos.x", "task/tcp.rot6d.5", "task/task.pnp-box"] {
+            assert!(dropped.contains(&n), "{n} not dropped: {dropped:?}");
+        }
+        let masked: Vec<&str> = tr.layout.masked.iter().map(|&p| names[p].as_str()).collect();
+        assert_eq!(
+            masked,
+            [
+                "tcp_pos_x",
+                "tcp_pos_y",
+                "tcp_pos_z",
+                "tcp_rot6d_0",
+                "tcp_rot6d_1",
+                "tcp_rot6d_2",
+                "tcp_rot6d_3",
+                "tcp_rot6d_4",
+                "tcp_rot6d_5"
+            ]
+        );
+        println!("inputs {names:?}\ndropped {:?}", tr.layout.dropped);
     }
 }
