@@ -23,8 +23,7 @@ use space_core::relabel::{actions_from_commands, actions_from_poses, chunk_at};
 use space_core::{Action, ActionTarget, CartesianDelta, RotationConvention, Vec6};
 
 use crate::features::{
-    fixed_alias, DropReason, DroppedFeature, FeatureSpec, InputLayout, CONSTANT_STD,
-    TASK_OBS_START,
+    fixed_alias, DropReason, DroppedFeature, FeatureSpec, InputLayout, CONSTANT_STD, TASK_OBS_START,
 };
 use crate::norm::{Moments, Normalizer};
 use crate::policy::GripperHead;
@@ -208,13 +207,9 @@ impl SampleSet {
         gripper: GripperHead,
     ) {
         let d_in = layout.dim();
-        if self.n > 0 {
-            let d_raw = self.obs.len() / self.n;
+        if let Some(d_raw) = self.obs.len().checked_div(self.n) {
             let mut x = vec![0.0f32; self.n * d_in];
-            for (o, r) in x
-                .chunks_exact_mut(d_in)
-                .zip(self.obs.chunks_exact(d_raw))
-            {
+            for (o, r) in x.chunks_exact_mut(d_in).zip(self.obs.chunks_exact(d_raw)) {
                 layout.gather(r, o);
             }
             self.obs = x;

@@ -83,7 +83,10 @@ pub fn fixed_alias(task_obs_name: &str) -> Option<usize> {
         "z" => Some(2),
         _ => None,
     };
-    if let Some(a) = n.strip_prefix("tcp.pos.").or_else(|| n.strip_prefix("tcp_pos_")) {
+    if let Some(a) = n
+        .strip_prefix("tcp.pos.")
+        .or_else(|| n.strip_prefix("tcp_pos_"))
+    {
         return axis(a);
     }
     if let Some(k) = n
@@ -162,7 +165,11 @@ impl InputLayout {
         let all = spec.names();
         self.indices
             .iter()
-            .map(|&i| all.get(i).cloned().unwrap_or_else(|| format!("feature {i}")))
+            .map(|&i| {
+                all.get(i)
+                    .cloned()
+                    .unwrap_or_else(|| format!("feature {i}"))
+            })
             .collect()
     }
 

@@ -97,7 +97,9 @@ pub mod train;
 
 pub use data::{Source, ACTION_DIM};
 pub use error::{Error, Result};
-pub use features::{DropReason, DroppedFeature, FeatureSpec, InputLayout, Observation, PROPRIO_RANGE};
+pub use features::{
+    DropReason, DroppedFeature, FeatureSpec, InputLayout, Observation, PROPRIO_RANGE,
+};
 pub use mlp::{Activation, Mlp, MlpConfig};
 pub use norm::Normalizer;
 pub use optim::{OptimizerConfig, OptimizerKind};

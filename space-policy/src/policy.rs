@@ -259,7 +259,11 @@ impl MlpPolicy {
     /// ([`InputLayout::dim`] long). Does not allocate.
     pub fn network_input(&mut self, features: &[f32], out: &mut [f32]) -> Result<()> {
         if out.len() != self.x.len() {
-            return Err(Error::shape("network input buffer", self.x.len(), out.len()));
+            return Err(Error::shape(
+                "network input buffer",
+                self.x.len(),
+                out.len(),
+            ));
         }
         self.prepare(features)?;
         out.copy_from_slice(&self.x);
@@ -428,5 +432,84 @@ pub fn gripper_target(head: GripperHead, y: f32) -> f64 {
             }
         }
         GripperHead::Regression => (y as f64).clamp(0.0, 1.0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mlp::Activation;
+
+    /// A linear policy over 10 features whose outputs are the biases only:
+    /// zero motion, the given gripper output on every chunk step.
+    fn constant_policy(head: GripperHead, gripper_out: f32) -> MlpPolicy {
+        let h = 4;
+        let features = FeatureSpec::new(vec![]);
+        let mlp_cfg = MlpConfig {
+            input_dim: features.dim(),
+            hidden: vec![],
+            output_dim: h * ACTION_DIM,
+            activation: Activation::Relu,
+            layer_norm: false,
+        };
+        let mut mlp = Mlp::zeros(mlp_cfg.clone()).unwrap();
+        let bias = mlp.tensors().last().unwrap().range();
+        for (k, v) in mlp.params_mut()[bias].iter_mut().enumerate() {
+            *v = if k % ACTION_DIM == ACTION_DIM - 1 {
+                gripper_out
+            } else {
+                0.0
+            };
+        }
+        let meta = PolicyMeta {
+            mlp: mlp_cfg,
+            horizon: h,
+            target: ActionTarget::StateDelta,
+            rotation_convention: RotationConvention::RotationVector,
+            obs_normalizer: Normalizer::identity(features.dim()),
+            features,
+            input: None,
+            action_normalizer: Normalizer::identity(ACTION_DIM),
+            gripper_head: head,
+            mask_proprio: false,
+            training: None,
+        };
+        MlpPolicy::new(meta, mlp).unwrap()
+    }
+
+    fn act(p: &mut MlpPolicy) -> Vec<f64> {
+        let mut chunk = vec![Action::default(); p.horizon()];
+        p.act(&vec![0.3f32; 10], &mut chunk).unwrap();
+        chunk.iter().map(|a| a.gripper).collect()
+    }
+
+    /// A gripper probability of 0.26 during the approach opens the fingers
+    /// fully (0.0), where the regressed head would have commanded a
+    /// partial close of 0.26; above 0.5 the fingers close fully.
+    #[test]
+    fn a_classifier_gripper_acts_open_or_closed_never_in_between() {
+        let logit = |p: f32| (p / (1.0 - p)).ln();
+        let mut p = constant_policy(GripperHead::Classifier, logit(0.26));
+        let mut raw = vec![0.0f32; p.horizon() * ACTION_DIM];
+        p.predict(&[0.3; 10], &mut raw).unwrap();
+        assert!((raw[6] - 0.26).abs() < 1e-6, "probability {}", raw[6]);
+        assert_eq!(act(&mut p), vec![0.0; 4]);
+        for (prob, want) in [(0.49, 0.0), (0.51, 1.0), (0.97, 1.0), (0.01, 0.0)] {
+            let mut p = constant_policy(GripperHead::Classifier, logit(prob));
+            assert_eq!(act(&mut p), vec![want; 4], "probability {prob}");
+        }
+        assert_eq!(gripper_target(GripperHead::Classifier, 80.0), 1.0);
+        assert_eq!(gripper_target(GripperHead::Classifier, -80.0), 0.0);
+        assert_eq!(sigmoid(-200.0), 0.0);
+        assert_eq!(sigmoid(200.0), 1.0);
+        // the regressed head (old checkpoints) still acts with its clamped value
+        let mut p = constant_policy(GripperHead::Regression, 0.26);
+        assert_eq!(act(&mut p), vec![0.26f32 as f64; 4]);
+        let mut p = constant_policy(GripperHead::Regression, 1.3);
+        assert_eq!(act(&mut p), vec![1.0; 4]);
+        // a classifier needs an identity gripper normaliser (its output is a logit)
+        let mut meta = constant_policy(GripperHead::Classifier, 0.0).meta().clone();
+        meta.action_normalizer.std[6] = 0.5;
+        assert!(meta.validate().is_err());
     }
 }

@@ -6,8 +6,8 @@ use space_core::linear_arm::LinearArm;
 use space_core::{Action, ActionTarget, Arm, ArmTick, CommandLimits, Mat6, Policy, Pose, Vec6};
 use space_policy::toy::{reach_episodes, ToyConfig};
 use space_policy::{
-    Error, FeatureSpec, MlpPolicy, ModelConfig, Observation, OptimizerConfig, Source, TrainConfig,
-    Trainer, PROPRIO_RANGE,
+    Error, FeatureSpec, GripperHead, MlpPolicy, ModelConfig, Observation, OptimizerConfig, Source,
+    TrainConfig, Trainer, PROPRIO_RANGE,
 };
 
 fn toy(
@@ -607,4 +607,125 @@ fn the_core_executor_drives_the_policy_to_the_goal() {
     let d1 = (arm.tcp_to_base().position - goal).norm();
     println!("rollout: distance to goal {d0:.3} m -> {d1:.4} m");
     assert!(d1 < 0.25 * d0, "{d0} -> {d1}");
+}
+
+/// A checkpoint written before the input layout and the gripper head were
+/// recorded (format 1: no `input`, no `gripper_head`, every feature in, the
+/// gripper regressed) loads and acts as before.
+#[test]
+fn format_1_checkpoints_load_and_act_as_before() {
+    let eps = toy(4, 12, 6, SourceKind::Robot, 0);
+    let mut config = small_config(1, 1, 1);
+    config.gripper_head = GripperHead::Regression;
+    let tr = Trainer::new(config, vec![Source::new("arm", eps.clone())]).unwrap();
+    // the same network and normalisers on the full layout, as format 1 stored them
+    let trained = tr.policy();
+    let spec = trained.feature_spec().clone();
+    let d = spec.dim();
+    let mut meta = trained.meta().clone();
+    meta.input = None;
+    meta.mlp.input_dim = d;
+    meta.obs_normalizer = space_policy::Normalizer {
+        mean: (0..d).map(|i| 0.01 * i as f32).collect(),
+        std: vec![0.5; d],
+    };
+    let mlp = space_policy::Mlp::new(meta.mlp.clone(), 3).unwrap();
+    let mut old = MlpPolicy::new(meta, mlp).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    old.save(dir.path()).unwrap();
+    let json = dir.path().join("model.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let m = v.as_object_mut().unwrap();
+    m.remove("input");
+    m.remove("gripper_head");
+    m.remove("observation_feature_names");
+    m.insert("format_version".into(), serde_json::json!(1));
+    std::fs::write(&json, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+
+    let mut loaded = MlpPolicy::load(dir.path()).unwrap();
+    assert_eq!(loaded.meta().gripper_head, GripperHead::Regression);
+    assert_eq!(loaded.meta().input, None);
+    assert_eq!(loaded.input_layout().dim(), d);
+    assert_eq!(
+        loaded.input_layout().masked,
+        PROPRIO_RANGE.collect::<Vec<_>>()
+    );
+    let h = loaded.horizon();
+    for step in eps[0].steps.iter().take(5) {
+        let obs = spec.observation(step).unwrap();
+        let (mut y1, mut y2) = (vec![0.0; h * 7], vec![0.0; h * 7]);
+        old.predict(&obs.features, &mut y1).unwrap();
+        loaded.predict(&obs.features, &mut y2).unwrap();
+        assert_eq!(bits(&y1), bits(&y2));
+        let mut chunk = vec![Action::default(); h];
+        loaded.act(&obs, &mut chunk).unwrap();
+        for (a, row) in chunk.iter().zip(y2.chunks_exact(7)) {
+            assert_eq!(a.gripper, (row[6] as f64).clamp(0.0, 1.0));
+        }
+    }
+    // masking a format-1 policy zeroes features 0–8, as before
+    loaded.set_mask_proprio(true);
+    let mut f = spec.observation(&eps[0].steps[0]).unwrap().features;
+    let mut x1 = vec![0.0; d];
+    loaded.network_input(&f, &mut x1).unwrap();
+    assert!(x1[..9].iter().all(|v| *v == 0.0) && x1[9] != 0.0);
+    f[0] += 1.0;
+    let mut x2 = vec![0.0; d];
+    loaded.network_input(&f, &mut x2).unwrap();
+    assert_eq!(bits(&x1), bits(&x2));
+}
+
+/// The classifier learns a step-function gripper label (closed once within
+/// 2 cm of the goal, the toy expert's rule) and acts only with 0.0 or 1.0.
+#[test]
+fn the_gripper_classifier_learns_a_step_function() {
+    let eps = toy(12, 30, 21, SourceKind::Robot, 0);
+    let labels: usize = eps
+        .iter()
+        .flat_map(|e| e.steps.iter())
+        .filter(|s| s.gripper_target > 0.5)
+        .count();
+    let total: usize = eps.iter().map(|e| e.steps.len()).sum();
+    assert!(
+        labels > total / 10 && labels < total * 9 / 10,
+        "{labels}/{total}"
+    );
+    let config = TrainConfig {
+        model: ModelConfig {
+            hidden: vec![64, 64],
+            ..ModelConfig::default()
+        },
+        horizon: 4,
+        epochs: 300,
+        batch_size: 64,
+        seed: 2,
+        val_fraction: 0.0,
+        optimizer: OptimizerConfig {
+            lr: 3e-3,
+            warmup_steps: 10,
+            ..OptimizerConfig::default()
+        },
+        ..TrainConfig::default()
+    };
+    let mut tr = Trainer::new(config, vec![Source::new("arm", eps.clone())]).unwrap();
+    assert_eq!(tr.policy().meta().gripper_head, GripperHead::Classifier);
+    tr.train().unwrap();
+    let mut policy = tr.policy();
+    let spec = policy.feature_spec().clone();
+    let (mut right, mut n) = (0, 0);
+    let mut chunk = vec![Action::default(); 4];
+    for ep in &eps {
+        for step in &ep.steps[..ep.steps.len() - 1] {
+            let obs = spec.observation(step).unwrap();
+            policy.act(&obs, &mut chunk).unwrap();
+            assert!(chunk.iter().all(|a| a.gripper == 0.0 || a.gripper == 1.0));
+            let want = if step.gripper_target > 0.5 { 1.0 } else { 0.0 };
+            right += (chunk[0].gripper == want) as usize;
+            n += 1;
+        }
+    }
+    let acc = right as f64 / n as f64;
+    println!("gripper classifier: {right}/{n} = {acc:.3} of first chunk steps right");
+    assert!(acc >= 0.99, "accuracy {acc}");
 }

@@ -622,10 +622,7 @@ mod tests {
             nalgebra::Vector3::new(0.05 + 0.01 * f.sin(), -0.07, 0.03 * f.cos()),
             nalgebra::UnitQuaternion::from_euler_angles(0.2, -0.1 + 0.01 * f, 0.4),
         );
-        Pose::new(
-            tcp.position + d.position,
-            d.rotation * tcp.rotation,
-        )
+        Pose::new(tcp.position + d.position, d.rotation * tcp.rotation)
     }
 
     /// Move every step's absolute TCP pose, in `tcp_to_base` and in every
@@ -720,7 +717,11 @@ mod tests {
             policy.network_input(&raw, &mut x).unwrap();
             policy.network_input(&raw_moved, &mut x_moved).unwrap();
             assert_eq!(bits(&x), bits(&x_moved), "step {t}");
-            assert_eq!(bits(&x), bits(&tr.train[1].obs[t * d..(t + 1) * d]), "step {t}");
+            assert_eq!(
+                bits(&x),
+                bits(&tr.train[1].obs[t * d..(t + 1) * d]),
+                "step {t}"
+            );
         }
         // without masking the pose does reach the network
         policy.set_mask_proprio(false);
@@ -734,7 +735,10 @@ mod tests {
         let mut seen = std::collections::HashSet::new();
         assert!(names.iter().all(|n| seen.insert(n.clone())), "{names:?}");
         for n in &names {
-            assert!(!n.starts_with("task/tcp."), "{n} repeats the fixed TCP pose");
+            assert!(
+                !n.starts_with("task/tcp."),
+                "{n} repeats the fixed TCP pose"
+            );
             assert!(n != "task/gripper.width", "{n} repeats gripper_width");
             assert!(!n.starts_with("task/task."), "{n}: one task, a constant id");
         }
@@ -742,7 +746,12 @@ mod tests {
         for n in ["task/tcp.pos.x", "task/tcp.rot6d.5", "task/task.pnp-box"] {
             assert!(dropped.contains(&n), "{n} not dropped: {dropped:?}");
         }
-        let masked: Vec<&str> = tr.layout.masked.iter().map(|&p| names[p].as_str()).collect();
+        let masked: Vec<&str> = tr
+            .layout
+            .masked
+            .iter()
+            .map(|&p| names[p].as_str())
+            .collect();
         assert_eq!(
             masked,
             [
