@@ -1,7 +1,8 @@
 //! `space reproduce --smoke` (all thirteen experiments, seed 0, 2 worker
 //! threads) gives exactly the numbers, claims and table rows of
 //! `golden/reproduce-smoke.json` (made before the library refactor and
-//! regenerated deliberately when issue 13 changed the simulator's physics;
+//! regenerated deliberately when issue 13 changed the simulator's physics
+//! and when issue 14 changed the learner (gripper head, input features);
 //! its `made_with` says so). Training runs `gemm` with runtime SIMD dispatch, so trained
 //! policies may differ on a CPU with other SIMD features: there only the
 //! experiments that train nothing are compared (and the test says so).

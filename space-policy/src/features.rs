@@ -10,7 +10,8 @@
 //! | 10 … | `task/<name>` | the step's `task_obs`, in the order of [`FeatureSpec::task_obs_names`] (SI units; object and goal poses relative to the TCP and to the base, as the recorder writes them) |
 //!
 //! Indices 0 … 8 ([`PROPRIO_RANGE`]) are the *absolute proprioception*: the
-//! features that "proprio masking" zeroes (docs/conventions.md). The gripper width and the
+//! features that "proprio masking" zeroes, with every task-observation copy
+//! of them (docs/conventions.md). The gripper width and the other
 //! task observations are never masked, so a masked policy still sees where
 //! objects are relative to its hand.
 //!
@@ -415,6 +416,28 @@ mod tests {
         spec.write_step_mapped(&swapped, &map, &mut out).unwrap();
         assert_eq!(out, obs.features);
         assert!(spec.task_obs_index_map(&["obj_x".into()]).is_err());
+        // copies of the fixed features among the task observations
+        assert_eq!(fixed_alias("tcp.pos.z"), Some(2));
+        assert_eq!(fixed_alias("tcp.rot6d.5"), Some(8));
+        assert_eq!(fixed_alias("tcp.rot6d.6"), None);
+        assert_eq!(fixed_alias("gripper.width"), Some(GRIPPER_WIDTH_INDEX));
+        assert_eq!(fixed_alias("object.rel.pos.x"), None);
+        let sim = FeatureSpec::new(vec![
+            "tcp.pos.x".into(),
+            "gripper.width".into(),
+            "obj".into(),
+        ]);
+        let abs = sim.absolute_tcp();
+        assert_eq!(abs.iter().filter(|a| **a).count(), 10);
+        assert!(abs[10] && !abs[9] && !abs[11] && !abs[12]);
+        let all = InputLayout::all(&sim);
+        assert_eq!(all.dim(), 13);
+        all.validate(&sim).unwrap();
+        let bad = InputLayout {
+            indices: vec![3, 2],
+            ..all.clone()
+        };
+        assert!(bad.validate(&sim).is_err());
         assert!(spec.write_step(&Step::default(), &mut out).is_err());
     }
 }
