@@ -165,10 +165,7 @@ fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec)
         println!(
             "Replay of {} task demo(s) from {} on {}:",
             row.per_episode.len(),
-            args.dataset
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| args.from.to_string()),
+            args.recorded_from(),
             args.robot.robot,
         );
         println!("| task | commands: mean pos err (mm) | Δp + adapter (mm) |");
@@ -184,6 +181,16 @@ fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec)
         );
     }
     Ok(())
+}
+
+impl ReplayArgs {
+    /// Where the replayed episodes come from: the dataset or the recording robot.
+    fn recorded_from(&self) -> String {
+        self.dataset
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|| self.from.to_string())
+    }
 }
 
 /// Run `space replay`.
@@ -255,10 +262,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         println!(
             "Replay of {} episode(s) from {} on {} ({}):",
             report.episodes.len(),
-            args.dataset
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| args.from.to_string()),
+            args.recorded_from(),
             args.robot.robot,
             spec.unit
                 .as_ref()

@@ -754,18 +754,7 @@ mod tests {
             .collect();
         assert_eq!(
             masked,
-            [
-                "tcp_pos_x",
-                "tcp_pos_y",
-                "tcp_pos_z",
-                "tcp_rot6d_0",
-                "tcp_rot6d_1",
-                "tcp_rot6d_2",
-                "tcp_rot6d_3",
-                "tcp_rot6d_4",
-                "tcp_rot6d_5"
-            ]
+            crate::features::FIXED_FEATURE_NAMES[crate::features::PROPRIO_RANGE]
         );
-        println!("inputs {names:?}\ndropped {:?}", tr.layout.dropped);
     }
 }
