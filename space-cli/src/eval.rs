@@ -73,7 +73,7 @@ pub struct EvalArgs {
     /// "online continuous" ablation; runs sequentially).
     #[arg(long)]
     continuous: bool,
-    /// Record the adapter bias per tick in results.json.
+    /// Record per tick in results.json: the adapter bias, the gripper target, and the TCP and object paths (base frame, m).
     #[arg(long)]
     trace: bool,
     /// Faults to inject into every rollout: none, standard (all of them),

@@ -40,6 +40,18 @@ pub struct TrainArgs {
     /// (SI units of each feature).
     #[arg(long, default_value_t = TrainConfig::default().obs_std_floor)]
     obs_std_floor: f64,
+    /// How the motion channels are scaled in the loss: `physical` (one
+    /// scale in metres for the linear channels, the angular ones weighed at
+    /// --lever-arm) or `per-channel` (z-scores, the trainer before 2026-12-17).
+    #[arg(long, default_value = "physical")]
+    action_scale: ActionScaleArg,
+    #[arg(long, default_value_t = TrainConfig::default().obs_noise,
+          help = flags::help("Std of the Gaussian noise added to the normalised network inputs of each training batch", &TrainConfig::OBS_NOISE))]
+    obs_noise: f64,
+    /// Lever arm of the physical action scale, m: a rotation error of θ rad
+    /// weighs as θ × lever arm of displacement (range (0, 10] m).
+    #[arg(long, default_value_t = DEFAULT_LEVER_ARM)]
+    lever_arm: f64,
     #[arg(long, default_value_t = 1, help = flags::help(
         "Worker threads (results are bit-identical for a given count; at most --batch)",
         &WORKER_THREADS))]
@@ -59,6 +71,22 @@ pub struct TrainArgs {
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The default of `--lever-arm`: [`space_policy::ActionScale::default`]'s.
+const DEFAULT_LEVER_ARM: f64 = match space_policy::ActionScale::DEFAULT {
+    space_policy::ActionScale::Physical { lever_arm } => lever_arm,
+    space_policy::ActionScale::PerChannel => 1.0,
+};
+
+/// `--action-scale` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+enum ActionScaleArg {
+    /// One scale for the linear channels, the angular ones weighed at the lever arm.
+    Physical,
+    /// Each channel standardised on its own.
+    PerChannel,
 }
 
 /// The options after a `--source` path.
@@ -131,6 +159,8 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("epochs", "--epochs"),
     ("threads", "--threads"),
     ("steps_per_epoch", "--steps-per-epoch"),
+    ("action_scale.lever_arm", "--lever-arm"),
+    ("obs_noise", "--obs-noise"),
 ];
 
 /// Run `space train`.
@@ -142,6 +172,13 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         threads: args.threads,
         obs_std_floor: args.obs_std_floor,
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
+        obs_noise: args.obs_noise,
+        action_scale: match args.action_scale {
+            ActionScaleArg::Physical => space_policy::ActionScale::Physical {
+                lever_arm: args.lever_arm,
+            },
+            ActionScaleArg::PerChannel => space_policy::ActionScale::PerChannel,
+        },
         ..Default::default()
     };
     config
@@ -202,17 +239,22 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         return Err(e).context("cannot save the checkpoint");
     }
     let history = trainer.history().clone();
+    let unexplained = trainer.validation_unexplained_variance();
     pb.finish_and_clear();
     trainer.save_checkpoint(&model_dir)?;
     #[derive(Serialize)]
     struct Results<'a> {
         args: &'a TrainArgs,
         model: PathBuf,
+        /// 1 − R² of the motion target on the validation episodes (six
+        /// channels pooled in mm and mrad), at the last epoch.
+        val_unexplained_variance: Option<f64>,
         history: &'a space_policy::History,
     }
     let json = serde_json::to_string_pretty(&Results {
         args,
         model: model_dir.clone(),
+        val_unexplained_variance: unexplained,
         history: &history,
     })?;
     let path = args.out.join("results.json");
@@ -222,11 +264,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         println!("{json}");
     } else if let Some(last) = history.epochs.last() {
         println!(
-            "Trained {} epochs: train loss {:.5}, validation loss {}. Checkpoint in {}",
+            "Trained {} epochs: train loss {:.5}, validation loss {}, validation 1 − R² {}. Checkpoint in {}",
             history.epochs.len(),
             last.train_loss,
             last.val_loss
                 .map(|v| format!("{v:.5}"))
+                .unwrap_or_else(|| "n/a".into()),
+            unexplained
+                .map(|v| format!("{v:.4}"))
                 .unwrap_or_else(|| "n/a".into()),
             model_dir.display()
         );

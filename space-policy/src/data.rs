@@ -30,6 +30,7 @@ use crate::features::{
 };
 use crate::norm::{Moments, Normalizer};
 use crate::policy::GripperHead;
+use crate::train::ActionScale;
 use crate::{Error, Result};
 
 /// Width of one action: 6-D motion + gripper.
@@ -289,6 +290,7 @@ pub(crate) fn fit_normalizers(
     obs_floor: f64,
     act_floor: f64,
     gripper: GripperHead,
+    scale: ActionScale,
 ) -> Result<(InputLayout, Normalizer, Normalizer)> {
     let obs_dim = spec.dim();
     let abs_tcp = spec.absolute_tcp();
@@ -373,6 +375,17 @@ pub(crate) fn fit_normalizers(
         std: indices.iter().map(|&i| full.std[i]).collect(),
     };
     let mut act_norm = am.finish(act_floor);
+    if let ActionScale::Physical { lever_arm } = scale {
+        let sigma = (act_norm.std[..3]
+            .iter()
+            .map(|&s| f64::from(s) * f64::from(s))
+            .sum::<f64>()
+            / 3.0)
+            .sqrt()
+            .max(act_floor);
+        act_norm.std[..3].fill(sigma as f32);
+        act_norm.std[3..6].fill((sigma / lever_arm) as f32);
+    }
     if gripper == GripperHead::Classifier {
         act_norm.mean[ACTION_DIM - 1] = 0.0;
         act_norm.std[ACTION_DIM - 1] = 1.0;

@@ -447,6 +447,7 @@ fn command_and_delta_targets_come_from_the_same_data() {
     let eps = toy(6, 20, 10, SourceKind::Robot, 0);
     let mut config = small_config(1, 0, 1);
     config.val_fraction = 0.0;
+    config.action_scale = space_policy::ActionScale::PerChannel;
     let delta = Trainer::new(config.clone(), vec![Source::new("arm", eps.clone())]).unwrap();
     let cmd = Trainer::new(
         config,
@@ -728,4 +729,115 @@ fn the_gripper_classifier_learns_a_step_function() {
     let acc = right as f64 / n as f64;
     println!("gripper classifier: {right}/{n} = {acc:.3} of first chunk steps right");
     assert!(acc >= 0.99, "accuracy {acc}");
+}
+
+/// The physical action scale (the default) gives the three linear channels
+/// one scale and the angular ones that scale over the lever arm; the
+/// per-channel scale standardises each channel on its own.
+#[test]
+fn the_physical_action_scale_weighs_rotation_at_the_lever_arm() {
+    use space_policy::ActionScale;
+    let eps = toy(8, 20, 4, SourceKind::Robot, 0);
+    let norm = |scale| {
+        let config = TrainConfig {
+            action_scale: scale,
+            ..small_config(1, 0, 1)
+        };
+        let tr = Trainer::new(config, vec![Source::new("arm", eps.clone())]).unwrap();
+        tr.normalizers().1.clone()
+    };
+    let per = norm(ActionScale::PerChannel);
+    let phys = norm(ActionScale::Physical { lever_arm: 0.25 });
+    assert_eq!(TrainConfig::default().action_scale, ActionScale::default());
+    // the means are the same; the linear scale is the RMS of the three stds
+    assert_eq!(per.mean, phys.mean);
+    let rms = (per.std[..3]
+        .iter()
+        .map(|s| (*s as f64).powi(2))
+        .sum::<f64>()
+        / 3.0)
+        .sqrt();
+    for j in 0..3 {
+        assert!((phys.std[j] as f64 - rms).abs() < 1e-6 * rms, "{j}");
+        assert!(
+            (phys.std[3 + j] as f64 - rms / 0.25).abs() < 1e-5 * rms / 0.25,
+            "{j}"
+        );
+    }
+    assert!(
+        per.std[..3]
+            .iter()
+            .any(|s| (*s as f64 - rms).abs() > 1e-3 * rms),
+        "the toy's channels must differ for this test to mean anything: {:?}",
+        per.std
+    );
+    // the gripper channel is untouched
+    assert_eq!(per.std[6], phys.std[6]);
+}
+
+/// `1 − R²` on the held-out episodes: near 1 (or above) for an untrained
+/// network, far below after training, and the same for the same seed.
+#[test]
+fn held_out_unexplained_variance_falls_with_training() {
+    let eps = toy(20, 20, 6, SourceKind::Robot, 0);
+    let mut tr = Trainer::new(
+        small_config(60, 3, 1),
+        vec![Source::new("arm", eps.clone())],
+    )
+    .unwrap();
+    let before = tr.validation_unexplained_variance().unwrap();
+    tr.train().unwrap();
+    let after = tr.validation_unexplained_variance().unwrap();
+    println!("held-out 1 − R²: {before:.3} untrained, {after:.4} trained");
+    assert!(before > 0.5, "{before}");
+    assert!(after < 0.2 * before, "{before} -> {after}");
+    let mut again = Trainer::new(small_config(60, 3, 1), vec![Source::new("arm", eps)]).unwrap();
+    again.train().unwrap();
+    assert_eq!(
+        again.validation_unexplained_variance().unwrap().to_bits(),
+        after.to_bits()
+    );
+    // no held-out episodes, no figure
+    let config = TrainConfig {
+        val_fraction: 0.0,
+        ..small_config(1, 3, 1)
+    };
+    let mut none = Trainer::new(
+        config,
+        vec![Source::new("arm", toy(4, 10, 1, SourceKind::Robot, 0))],
+    )
+    .unwrap();
+    assert_eq!(none.validation_unexplained_variance(), None);
+}
+
+/// Input noise changes what is learnt, is reproducible from the seed, and
+/// does not depend on how the batch is split across threads (the draws
+/// are per batch row): with 1 and 2 threads the first step's loss is equal.
+#[test]
+fn input_noise_is_seeded_per_batch_row() {
+    let eps = toy(10, 20, 1, SourceKind::Robot, 0);
+    let run = |noise, threads, epochs| {
+        let config = TrainConfig {
+            obs_noise: noise,
+            ..small_config(epochs, 9, threads)
+        };
+        let mut tr = Trainer::new(config, vec![Source::new("arm", eps.clone())]).unwrap();
+        let first = tr.train_step().unwrap().loss;
+        tr.train().unwrap();
+        (first, bits(tr.mlp().params()))
+    };
+    let (l0, plain) = run(0.0, 1, 2);
+    let (l1, noisy) = run(0.1, 1, 2);
+    let (_, noisy_again) = run(0.1, 1, 2);
+    assert_ne!(plain, noisy);
+    assert_ne!(l0.to_bits(), l1.to_bits());
+    assert_eq!(noisy, noisy_again);
+    let (l2, _) = run(0.1, 2, 1);
+    assert!((l1 - l2).abs() < 1e-6 * l1, "{l1} vs {l2}");
+    assert!(TrainConfig {
+        obs_noise: 1.5,
+        ..TrainConfig::default()
+    }
+    .validate()
+    .is_err());
 }

@@ -320,6 +320,7 @@ fn normalise(
         config.obs_std_floor,
         config.action_std_floor,
         g,
+        config.action_scale,
     )?;
     let mut fingerprint = Vec::new();
     for (i, s) in sources.iter().enumerate() {

@@ -34,6 +34,41 @@ impl Default for ModelConfig {
     }
 }
 
+/// How the six motion channels of the action are scaled before the
+/// squared-error loss (the mean of each channel is removed either way).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ActionScale {
+    /// Each channel divided by its own standard deviation (z-scores): a
+    /// channel that barely moves (the achieved roll and pitch, a wrist wobble
+    /// of about 1 mrad per tick) weighs as much as the motion that matters.
+    /// What the trainer did before 2026-12-17.
+    PerChannel,
+    /// A loss in physical units (the default): the three linear channels
+    /// share one scale σ (the root-mean-square of their standard deviations,
+    /// m), and the three angular channels are divided by σ / `lever_arm`,
+    /// so a rotation error of θ rad weighs as the displacement θ ·
+    /// `lever_arm` of a point that far from the TCP. The loss is then the
+    /// squared tool-point error in units of σ².
+    Physical {
+        /// Lever arm, m. Default 1.0 (an error of 1 mrad weighs as one of
+        /// 1 mm; chosen by the sweep in docs/learner.md, where 0.3 m did worse
+        /// on `stack`); range [`TrainConfig::LEVER_ARM`] = (0, 10].
+        lever_arm: f64,
+    },
+}
+
+impl ActionScale {
+    /// The default: [`ActionScale::Physical`] with a 1 m lever arm.
+    pub const DEFAULT: Self = ActionScale::Physical { lever_arm: 1.0 };
+}
+
+impl Default for ActionScale {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
 /// Training settings. Validate with [`TrainConfig::validate`] (the
 /// [`Trainer`](super::Trainer) does). Every size has a range: the buffers are sized from
 /// them up front.
@@ -93,6 +128,16 @@ pub struct TrainConfig {
     /// labels, thresholded at execution); [`GripperHead::Regression`] is the
     /// earlier standardised MSE on the target.
     pub gripper_head: GripperHead,
+    /// How the motion channels are scaled in the loss. Default
+    /// [`ActionScale::Physical`] with a 1 m lever arm.
+    pub action_scale: ActionScale,
+    /// Standard deviation of Gaussian noise added to every network input of
+    /// a training batch, in normalised units (each feature's training std;
+    /// inputs zeroed by proprio masking stay zero): the policy learns to act
+    /// from states a little off the demonstrations' path. Default 0.1
+    /// (chosen by the sweep in docs/learner.md: on `stack`, 0.1 beat 0 and
+    /// 0.2); range [`TrainConfig::OBS_NOISE`] = [0, 1].
+    pub obs_noise: f64,
 }
 
 impl Default for TrainConfig {
@@ -113,6 +158,8 @@ impl Default for TrainConfig {
             policy_target: None,
             mask_proprio_at_inference: None,
             gripper_head: GripperHead::Classifier,
+            action_scale: ActionScale::default(),
+            obs_noise: 0.1,
         }
     }
 }
@@ -134,6 +181,10 @@ impl TrainConfig {
     pub const VAL_FRACTION: RangeSpec<f64> = RangeSpec::new(0.0, 1.0).open_above();
     /// Valid action-std floors.
     pub const ACTION_STD_FLOOR: RangeSpec<f64> = RangeSpec::new(0.0, 1e-4).open_below();
+    /// Valid input-noise standard deviations (normalised units).
+    pub const OBS_NOISE: RangeSpec<f64> = RangeSpec::new(0.0, 1.0);
+    /// Valid lever arms of [`ActionScale::Physical`], m.
+    pub const LEVER_ARM: RangeSpec<f64> = RangeSpec::new(0.0, 10.0).open_below();
 
     /// Check every field's range.
     pub fn validate(&self) -> Result<()> {
@@ -168,6 +219,10 @@ impl TrainConfig {
                     Self::ACTION_STD_FLOOR
                 ),
             ));
+        }
+        Self::OBS_NOISE.check("obs_noise", self.obs_noise)?;
+        if let ActionScale::Physical { lever_arm } = self.action_scale {
+            Self::LEVER_ARM.check("action_scale.lever_arm", lever_arm)?;
         }
         Self::HIDDEN_LAYERS.check("model.hidden (layers)", self.model.hidden.len())?;
         for &w in &self.model.hidden {
@@ -221,6 +276,15 @@ mod tests {
         assert_eq!(out_of_range(&c), "model.hidden (layers)");
         c.model.hidden = vec![];
         c.validate().unwrap();
+        for lever_arm in [0.0, -0.1, 10.5, f64::NAN] {
+            assert_eq!(
+                out_of_range(&TrainConfig {
+                    action_scale: ActionScale::Physical { lever_arm },
+                    ..d()
+                }),
+                "action_scale.lever_arm"
+            );
+        }
         assert_eq!(
             out_of_range(&TrainConfig {
                 val_fraction: 1.0,

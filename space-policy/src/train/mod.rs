@@ -41,7 +41,7 @@ use crate::policy::{sigmoid, GripperHead, MlpPolicy, PolicyMeta, SourceInfo, Tra
 use crate::{Error, Result};
 
 use build::shuffle;
-pub use config::{ModelConfig, TrainConfig};
+pub use config::{ActionScale, ModelConfig, TrainConfig};
 use resume::SourceFingerprint;
 
 /// What one optimiser step did.
@@ -238,15 +238,24 @@ impl Trainer {
         let inv_count = (1.0 / count) as f32;
         let t = self.shards.len();
         let b = self.batch.len();
+        let masked_sources: Vec<bool> = self.infos.iter().map(|i| i.proprio_mask).collect();
         {
             let mlp = &self.mlp;
             let sets = &self.train;
             let batch = &self.batch;
+            let noise = (self.config.obs_noise > 0.0).then(|| InputNoise {
+                std: self.config.obs_noise as f32,
+                seed: self.config.seed,
+                step: self.step,
+                masked_sources: &masked_sources,
+                masked_columns: &self.layout.masked,
+            });
             let job = |(k, shard): (usize, &mut Shard)| {
                 let lo = k * b / t;
                 let hi = (k + 1) * b / t;
                 let rows = &batch[lo..hi];
-                run_shard(shard, mlp, sets, rows, (d, h, head), inv_count, true);
+                let noise = noise.as_ref().map(|n| (n, lo));
+                run_shard(shard, mlp, sets, rows, (d, h, head), inv_count, true, noise);
             };
             match &self.pool {
                 Some(pool) => {
@@ -343,7 +352,7 @@ impl Trainer {
                 let end = (start + ROWS).min(set.n);
                 idx.clear();
                 idx.extend((start..end).map(|i| (s as u32, i as u32)));
-                run_shard(shard, &self.mlp, sets, &idx, (d, h, head), 1.0, false);
+                run_shard(shard, &self.mlp, sets, &idx, (d, h, head), 1.0, false, None);
                 sse += shard.sse;
                 cnt += set.valid[start..end].iter().map(|v| *v as f64).sum::<f64>()
                     * ACTION_DIM as f64;
@@ -354,6 +363,68 @@ impl Trainer {
             cnt_all += cnt;
         }
         (sse_all, cnt_all, per)
+    }
+
+    /// The share of the motion target's variance that the network leaves
+    /// unexplained on the held-out (validation) episodes: `1 − R²` with the
+    /// six motion channels pooled in physical units (mm and mrad; every real
+    /// chunk step counts), i.e. Σ (prediction − target)² / Σ (target −
+    /// channel mean)². Independent of [`ActionScale`], so policies trained
+    /// with different targets or scales compare on one footing. `None`
+    /// without validation data.
+    pub fn validation_unexplained_variance(&mut self) -> Option<f64> {
+        const ROWS: usize = 512;
+        const MOTION: usize = ACTION_DIM - 1;
+        let h = self.config.horizon;
+        let d = self.layout.dim();
+        let o = h * ACTION_DIM;
+        let std = &self.act_norm.std;
+        // First pass: channel means of the targets (normalised units).
+        let (mut sum, mut cnt) = ([0.0f64; MOTION], 0.0f64);
+        for set in &self.val {
+            for (chunk, m) in set.act.chunks_exact(o).zip(set.mask.chunks_exact(h)) {
+                for (a, &mk) in chunk.chunks_exact(ACTION_DIM).zip(m) {
+                    if mk > 0.0 {
+                        for j in 0..MOTION {
+                            sum[j] += a[j] as f64;
+                        }
+                        cnt += 1.0;
+                    }
+                }
+            }
+        }
+        if cnt == 0.0 {
+            return None;
+        }
+        let mean = sum.map(|v| v / cnt);
+        let (mut sse, mut sst) = (0.0f64, 0.0f64);
+        let shard = &mut self.shards[0];
+        for set in &self.val {
+            let mut start = 0;
+            while start < set.n {
+                let end = (start + ROWS).min(set.n);
+                let y = self
+                    .mlp
+                    .forward(&set.obs[start * d..end * d], end - start, &mut shard.ws);
+                for (r, i) in (start..end).enumerate() {
+                    let t = &set.act[i * o..(i + 1) * o];
+                    let p = &y[r * o..(r + 1) * o];
+                    for k in 0..h {
+                        if set.mask[i * h + k] == 0.0 {
+                            continue;
+                        }
+                        for j in 0..MOTION {
+                            let s = std[j] as f64 * 1e3;
+                            let tj = t[k * ACTION_DIM + j] as f64;
+                            sse += ((p[k * ACTION_DIM + j] as f64 - tj) * s).powi(2);
+                            sst += ((tj - mean[j]) * s).powi(2);
+                        }
+                    }
+                }
+                start = end;
+            }
+        }
+        (sst > 0.0).then(|| sse / sst)
     }
 
     /// Run one epoch ([`Trainer::steps_per_epoch`] steps), then validate;
@@ -440,6 +511,62 @@ pub(crate) fn bce_with_logit(z: f32, t: f32) -> (f32, f32) {
     (loss, sigmoid(z) - t)
 }
 
+/// Gaussian noise added to the network inputs of a training batch
+/// ([`TrainConfig::obs_noise`]): the draw of batch row `r` at optimiser step
+/// `step` depends on (seed, step, r) only, so the result does not depend on
+/// how the batch is split across threads.
+struct InputNoise<'a> {
+    std: f32,
+    seed: u64,
+    step: u64,
+    /// Per source: whether it is proprio-masked (its masked inputs stay zero).
+    masked_sources: &'a [bool],
+    /// The network-input columns proprio masking zeroes.
+    masked_columns: &'a [usize],
+}
+
+impl InputNoise<'_> {
+    /// Perturb `x` (`idx.len()` rows of width `d`), whose first row is row
+    /// `first_row` of the batch.
+    fn apply(&self, x: &mut [f32], d: usize, idx: &[(u32, u32)], first_row: usize) {
+        use rand::{Rng, SeedableRng};
+        for (r, (row, &(s, _))) in x.chunks_exact_mut(d).zip(idx).enumerate() {
+            let key = self
+                .seed
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(self.step.wrapping_mul(0xD1B5_4A32_D192_ED03))
+                .wrapping_add((first_row + r) as u64);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(key ^ NOISE_SALT);
+            let masked = self
+                .masked_sources
+                .get(s as usize)
+                .copied()
+                .unwrap_or(false);
+            let mut k = 0;
+            while k < d {
+                // Box–Muller: two standard normals per pair of uniforms.
+                let u1: f32 = rng.random::<f32>().max(f32::MIN_POSITIVE);
+                let u2: f32 = rng.random::<f32>();
+                let rad = (-2.0 * u1.ln()).sqrt() * self.std;
+                let (sn, cs) = (std::f32::consts::TAU * u2).sin_cos();
+                row[k] += rad * cs;
+                if k + 1 < d {
+                    row[k + 1] += rad * sn;
+                }
+                k += 2;
+            }
+            if masked {
+                for &c in self.masked_columns {
+                    row[c] = 0.0;
+                }
+            }
+        }
+    }
+}
+
+/// Salt of the input-noise streams (apart from the other seeded streams).
+const NOISE_SALT: u64 = 0x6E6F_6973_655F_7631;
+
 /// Gather the rows of `idx`, run the forward pass, accumulate the masked
 /// loss into `shard.sse` and (if `backward`) the gradient into `shard.grad`:
 /// on each motion channel the squared error, `dL/dy = 2 · mask · (y − t) ·
@@ -455,6 +582,7 @@ fn run_shard(
     dims: (usize, usize, GripperHead),
     inv_count: f32,
     backward: bool,
+    noise: Option<(&InputNoise<'_>, usize)>,
 ) {
     let (d, h, head) = dims;
     let rows = idx.len();
@@ -476,6 +604,9 @@ fn run_shard(
         shard.x[r * d..(r + 1) * d].copy_from_slice(&set.obs[i * d..(i + 1) * d]);
         shard.t[r * o..(r + 1) * o].copy_from_slice(&set.act[i * o..(i + 1) * o]);
         shard.m[r * h..(r + 1) * h].copy_from_slice(&set.mask[i * h..(i + 1) * h]);
+    }
+    if let Some((n, first_row)) = noise {
+        n.apply(&mut shard.x[..rows * d], d, idx, first_row);
     }
     let y = mlp.forward(&shard.x, rows, &mut shard.ws);
     let classifier = head == GripperHead::Classifier;
@@ -519,6 +650,40 @@ mod tests {
     use crate::ModelConfig;
     use space_core::dataset::{read_episodes, Episode};
     use space_core::Pose;
+
+    /// Input noise leaves a masked source's masked columns at exactly zero,
+    /// perturbs every other input, and draws by batch row, not by position
+    /// in the shard.
+    #[test]
+    fn input_noise_spares_masked_inputs_and_draws_per_batch_row() {
+        let noise = InputNoise {
+            std: 0.1,
+            seed: 4,
+            step: 17,
+            masked_sources: &[false, true],
+            masked_columns: &[0, 2],
+        };
+        let d = 5;
+        let idx = [(0u32, 3u32), (1, 8), (0, 1)];
+        let mut x = vec![0.0f32; idx.len() * d];
+        noise.apply(&mut x, d, &idx, 10);
+        let (a, rest) = x.split_at(d);
+        let (b, c) = rest.split_at(d);
+        assert!(a.iter().all(|v| *v != 0.0), "{a:?}");
+        assert_eq!((b[0], b[2]), (0.0, 0.0));
+        assert!(b[1] != 0.0 && b[3] != 0.0 && b[4] != 0.0);
+        assert!(c.iter().all(|v| v.abs() < 1.0));
+        // the third row alone, as the first row of another shard
+        let mut y = vec![0.0f32; d];
+        noise.apply(&mut y, d, &idx[2..], 12);
+        assert_eq!(y, c);
+        // the spread is the configured std (2000 draws: within 10 %)
+        let many: Vec<(u32, u32)> = (0..400).map(|i| (0, i)).collect();
+        let mut z = vec![0.0f32; many.len() * d];
+        noise.apply(&mut z, d, &many, 0);
+        let var = z.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / z.len() as f64;
+        assert!((var.sqrt() - 0.1).abs() < 0.01, "{}", var.sqrt());
+    }
 
     /// The cross-entropy and its derivative against the textbook formula and
     /// a central finite difference (epsilon 1e-3, in f64 around the f32 value).
@@ -583,13 +748,13 @@ mod tests {
             grad: vec![0.0; tr.mlp.num_params()],
             ..Shard::default()
         };
-        run_shard(&mut shard, &tr.mlp, &tr.train, &idx, dims, inv, true);
+        run_shard(&mut shard, &tr.mlp, &tr.train, &idx, dims, inv, true, None);
         let grad = shard.grad.clone();
         let out_bias = tr.mlp.tensors().last().unwrap().clone();
         assert_eq!(out_bias.len(), 3 * ACTION_DIM);
         let loss_at = |mlp: &Mlp| {
             let mut s = Shard::default();
-            run_shard(&mut s, mlp, &tr.train, &idx, dims, inv, false);
+            run_shard(&mut s, mlp, &tr.train, &idx, dims, inv, false, None);
             s.sse * inv as f64
         };
         let params: Vec<usize> = [6, 13, 20, 0, 3]

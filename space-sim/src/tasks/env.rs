@@ -228,6 +228,9 @@ pub struct TaskEnv<E> {
     layout: Layout,
     ticks: u64,
     success_tick: Option<u64>,
+    /// The measured TCP pose one tick ago (the velocity observation's
+    /// reference; the reset pose at the first tick).
+    prev_tcp: Pose,
 }
 
 impl<E: Embodiment> TaskEnv<E> {
@@ -241,6 +244,7 @@ impl<E: Embodiment> TaskEnv<E> {
             layout: layout.clone(),
             ticks: 0,
             success_tick: None,
+            prev_tcp: Pose::identity(),
         };
         if env.emb.scene().num_objects() != env.task.objects().len() {
             return Err(Error::InvalidParameter {
@@ -264,6 +268,7 @@ impl<E: Embodiment> TaskEnv<E> {
         self.layout = layout;
         self.ticks = 0;
         self.success_tick = None;
+        self.prev_tcp = self.emb.tcp_to_base();
         Ok(())
     }
 
@@ -345,6 +350,11 @@ impl<E: Embodiment> TaskEnv<E> {
             gripper_width: self.emb.finger_width(),
             object: scene.object_pose(0).unwrap_or_else(Pose::identity),
             goal: self.goal(),
+            tcp_vel: TaskObs::velocity(
+                &self.prev_tcp,
+                &self.emb.tcp_to_base(),
+                self.emb.control_rate_hz(),
+            ),
         }
     }
 }
@@ -365,7 +375,9 @@ impl<E: Embodiment> Arm for TaskEnv<E> {
     }
 
     fn step(&mut self, command: &Vec6, gripper_target: f64) -> space_core::Result<ArmTick> {
+        let before = self.emb.tcp_to_base();
         let tick = self.emb.step(command, gripper_target)?;
+        self.prev_tcp = before;
         self.ticks += 1;
         if self.success_tick.is_none() && self.task.success(&self.layout, self.emb.scene()) {
             self.success_tick = Some(self.ticks);

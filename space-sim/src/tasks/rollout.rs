@@ -57,6 +57,10 @@ pub struct RolloutOutcome {
     pub bias_trace: Vec<[f64; 6]>,
     /// Gripper target after every tick, [0, 1] (empty unless tracing).
     pub gripper_trace: Vec<f64>,
+    /// After every tick: the measured TCP position then the object's centre,
+    /// base frame, m (`[tcp x, y, z, object x, y, z]`; empty unless tracing).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub path_trace: Vec<[f64; 6]>,
     /// The faults injected into this rollout (see [`crate::faults`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<FaultEvent>,
@@ -106,6 +110,7 @@ where
     }
     let mut bias_trace = Vec::new();
     let mut gripper_trace = Vec::new();
+    let mut path_trace = Vec::new();
     let mut end = RolloutEnd::TimeLimit;
     let deltas = exec.mode() != space_core::exec::ExecMode::Command;
     let (mut err_sum, mut err_n) = (0.0, 0usize);
@@ -126,6 +131,9 @@ where
                         bias_trace.push([b[0], b[1], b[2], b[3], b[4], b[5]]);
                     }
                     gripper_trace.push(report.gripper);
+                    let o = env.obs();
+                    let (t, b) = (o.tcp.position, o.object.position);
+                    path_trace.push([t.x, t.y, t.z, b.x, b.y, b.z]);
                 }
                 if let Some(a) = exec.adapter() {
                     if !(a.w().iter().all(|v| v.is_finite()) && a.b().iter().all(|v| v.is_finite()))
@@ -159,6 +167,7 @@ where
         tracking_error_mm: (err_n > 0).then(|| err_sum / err_n as f64),
         bias_trace,
         gripper_trace,
+        path_trace,
         faults: env.embodiment().fault_events().to_vec(),
         stale_ticks,
     })
@@ -312,6 +321,7 @@ mod tests {
             tracking_error_mm: None,
             bias_trace: vec![],
             gripper_trace: vec![],
+            path_trace: vec![],
             faults: vec![],
             stale_ticks: 0,
         };
