@@ -3,11 +3,12 @@
 
 use crate::flags::{self, typed};
 use crate::output::{spinner, write_results};
-use crate::sim::RobotArgs;
+use crate::sim::{adapter_setup, RobotArgs};
 use anyhow::{Context, Result};
 use clap::Args;
 use rand::SeedableRng;
 use serde::Serialize;
+use space_core::adapter::{AdapterFile, AdapterProvenance, CalibrationRecord, FitRecord};
 use space_core::calib::{run_calibration, CalibParams, CalibPattern};
 use space_core::{ActionAdapter, AdapterParams};
 use space_sim::AnyArm;
@@ -34,7 +35,8 @@ pub struct CalibrateArgs {
     /// Seed of the calibration motion and the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output folder (adapter.json, results.json).
+    /// Output folder (adapter.json, with the robot, unit, controller, rate
+    /// and calibration it came from; results.json).
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
     /// Print the results as JSON on stdout.
@@ -88,7 +90,17 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     pb.finish_and_clear();
     let (adapter, fit) = ActionAdapter::calibrate(data.pairs(), AdapterParams::default().check()?)
         .context("the calibration fit failed")?;
-    adapter.save(&args.out.join("adapter.json"))?;
+    let provenance = AdapterProvenance {
+        calibrated_on: adapter_setup(robot, &spec),
+        calibration: CalibrationRecord {
+            pattern: args.pattern,
+            trajectories: args.trajectories,
+            steps: args.steps,
+            seed: args.seed,
+        },
+        fit: FitRecord::of(&fit),
+    };
+    AdapterFile::new(adapter.clone(), Some(provenance)).save(&args.out.join("adapter.json"))?;
     let results = CalibrateResults {
         args,
         pairs: fit.pairs,

@@ -7,6 +7,9 @@ use clap::Args;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
+use space_core::adapter::{
+    AdapterFile, AdapterProvenance, AdapterSetup, CalibrationRecord, FitRecord,
+};
 use space_core::calib::{run_calibration, CalibParams};
 use space_core::dataset::{ControllerInfo, DatasetWriter, Episode, EpisodeMeta, Step};
 use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
@@ -93,19 +96,29 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     // 1. Calibration: the paper's random motion, M × K = 10 × 50.
     let mut arm = LinearArm::new(a, c);
     let mut rng = rand::rngs::StdRng::seed_from_u64(args.seed);
-    let data = run_calibration(
-        &mut arm,
-        &CalibParams::default().check()?,
-        0.0,
-        &mut rng,
-        |arm, _| {
-            arm.set_pose(LinearArm::home());
-            Ok(())
-        },
-    )?;
+    let calib = CalibParams::default();
+    let data = run_calibration(&mut arm, &calib.check()?, 0.0, &mut rng, |arm, _| {
+        arm.set_pose(LinearArm::home());
+        Ok(())
+    })?;
     let (adapter, fit) = ActionAdapter::calibrate(data.pairs(), AdapterParams::default().check()?)
         .context("calibration fit failed")?;
-    adapter.save(&args.out.join("adapter.json"))?;
+    let provenance = AdapterProvenance {
+        calibrated_on: AdapterSetup {
+            robot: "linear_arm".into(),
+            unit: format!("alpha-{}-sag-{}mm", args.alpha, args.sag_mm),
+            controller: "linear".into(),
+            control_rate_hz: arm.control_rate_hz(),
+        },
+        calibration: CalibrationRecord {
+            pattern: calib.pattern,
+            trajectories: calib.trajectories,
+            steps: calib.steps,
+            seed: args.seed,
+        },
+        fit: FitRecord::of(&fit),
+    };
+    AdapterFile::new(adapter.clone(), Some(provenance)).save(&args.out.join("adapter.json"))?;
 
     // 2. The same goals through each executor.
     let goals: Vec<CartesianDelta> = (0..args.goals)

@@ -260,7 +260,9 @@ pub struct EvalSetting {
     pub continuous: bool,
     /// Record adapter-bias traces.
     pub trace: bool,
-    /// Use this saved adapter (`space calibrate`) instead of calibrating.
+    /// Use this saved adapter (`space calibrate`) instead of calibrating
+    /// (its `W0`, `b0`). Not checked against `robot` and `arm` here: `space
+    /// eval` checks it first (`AdapterFile::check_setup`), a program should too.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adapter_file: Option<std::path::PathBuf>,
     /// Faults injected into every rollout (not into the calibration).

@@ -5,11 +5,12 @@
 use crate::engine::{self, EvalOutcome, EvalSetting, ExecutorKind, Shard, SimPolicy};
 use crate::flags::{self, typed};
 use crate::output::spinner;
-use crate::sim::{Robot, RobotArgs};
+use crate::sim::{adapter_setup, Robot, RobotArgs};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
+use space_core::adapter::{AdapterFile, SetupCheck};
 use space_core::calib::{CalibParams, CalibPattern, ValidCalibParams};
 use space_core::exec::ExecParams;
 use space_core::range::WORKER_THREADS;
@@ -66,9 +67,15 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0)]
     calib_seed: u64,
     /// Use this saved adapter (adapter.json from `space calibrate`, for the
-    /// same robot, unit and settings) instead of calibrating before the rollouts.
+    /// same robot, unit and settings) instead of calibrating before the
+    /// rollouts. One calibrated on another robot model, controller or
+    /// control rate is refused; on another unit, a warning.
     #[arg(long)]
     adapter: Option<PathBuf>,
+    /// Use an --adapter calibrated on another robot model, controller or
+    /// control rate anyway (with a warning).
+    #[arg(long)]
+    allow_adapter_mismatch: bool,
     /// Keep the adapter across rollouts instead of resetting it (the
     /// "online continuous" ablation; runs sequentially).
     #[arg(long)]
@@ -372,6 +379,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let shard = checked.shard;
     let (policy, kind) = load_policy(args)?;
     let executor = choose_executor(args, &policy)?;
+    check_adapter_file(args, &checked)?;
     let setting = build_setting(args, checked, &policy, kind, executor)?;
     evaluate_and_write(args, &setting, &policy, shard)
 }
@@ -513,6 +521,40 @@ fn choose_executor(args: &EvalArgs, policy: &SimPolicy) -> Result<ExecutorKind> 
         }
     }
     Ok(executor)
+}
+
+/// `--adapter`'s file against the deployed robot, unit, controller and
+/// rate: another robot model, controller or rate is a usage error unless
+/// `--allow-adapter-mismatch`; another unit, or a file without provenance
+/// (format 1), a warning on stderr.
+fn check_adapter_file(args: &EvalArgs, checked: &CheckedFlags) -> Result<()> {
+    let Some(path) = &args.adapter else {
+        return Ok(());
+    };
+    let file = AdapterFile::load(path)
+        .with_context(|| format!("cannot load the adapter {}", path.display()))?;
+    let name = path.display().to_string();
+    match file.check_setup(&name, &adapter_setup(checked.robot, &checked.arm)) {
+        Ok(SetupCheck::Matches) => {}
+        Ok(SetupCheck::OtherUnit { recorded, deployed }) => eprintln!(
+            "warning: {name} was calibrated on unit {recorded}; this run is {deployed} \
+             (the online update adapts it)"
+        ),
+        Ok(SetupCheck::NoProvenance) => eprintln!(
+            "warning: {name} is {} (format {}): its robot, controller and rate cannot be checked",
+            file.origin(),
+            file.format()
+        ),
+        Err(e @ space_core::Error::AdapterMismatch { .. }) => {
+            if args.allow_adapter_mismatch {
+                eprintln!("warning: {e} (--allow-adapter-mismatch: using it anyway)");
+            } else {
+                usage!("{e} (use --allow-adapter-mismatch to use it anyway)");
+            }
+        }
+        Err(e) => return Err(e.into()),
+    }
+    Ok(())
 }
 
 /// The evaluation setting, with `--execute` checked against the policy's

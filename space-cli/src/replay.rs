@@ -6,13 +6,14 @@
 
 use crate::flags;
 use crate::output::{spinner, write_results};
-use crate::sim::{Robot, RobotArgs};
+use crate::sim::{adapter_setup, Robot, RobotArgs};
 use crate::teleop::{record_teleop_episodes, replay_on, EpisodeResult};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
 use rand::SeedableRng;
 use serde::Serialize;
+use space_core::adapter::{AdapterFile, AdapterProvenance, CalibrationRecord, FitRecord};
 use space_core::calib::CalibParams;
 use space_core::dataset::{read_episodes, write_episodes, Episode};
 use space_core::RangeSpec;
@@ -237,15 +238,20 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         usage!("the dataset holds no episodes");
     }
     let pb = spinner(episodes.len() as u64 + 1, "replaying");
-    let (results, adapter) = replay_on(
-        robot,
-        &spec,
-        &episodes,
-        &CalibParams::default(),
-        &mut rng,
-        &|| pb.inc(1),
-    )?;
-    adapter.save(&args.out.join("adapter.json"))?;
+    let calib = CalibParams::default();
+    let (results, adapter, fit) =
+        replay_on(robot, &spec, &episodes, &calib, &mut rng, &|| pb.inc(1))?;
+    let provenance = AdapterProvenance {
+        calibrated_on: adapter_setup(robot, &spec),
+        calibration: CalibrationRecord {
+            pattern: calib.pattern,
+            trajectories: calib.trajectories,
+            steps: calib.steps,
+            seed: args.seed,
+        },
+        fit: FitRecord::of(&fit),
+    };
+    AdapterFile::new(adapter, Some(provenance)).save(&args.out.join("adapter.json"))?;
     pb.finish_and_clear();
     let n = results.len() as f64;
     let report = ReplayResults {

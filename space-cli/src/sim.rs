@@ -6,6 +6,7 @@ use crate::usage;
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
+use space_core::adapter::AdapterSetup;
 use space_core::range::{CONTROL_RATE_HZ, DEFAULT_CONTROL_RATE_HZ};
 use space_sim::arm::SimArmConfig;
 use space_sim::controller::ControllerKind;
@@ -138,5 +139,24 @@ impl RobotArgs {
         };
         spec.check().map_err(|e| flags::usage(e, ARM_FLAGS))?;
         Ok((robot, spec))
+    }
+}
+
+/// The robot model, unit, controller and control rate of `spec` on `robot`,
+/// in the words an adapter file records them (the defaults resolved: unit 1,
+/// the robot's default controller).
+pub(crate) fn adapter_setup(robot: Robot, spec: &ArmSpec) -> AdapterSetup {
+    AdapterSetup {
+        robot: robot.name().into(),
+        unit: spec
+            .unit
+            .as_ref()
+            .map_or_else(|| robot.unit_1().name, |u| u.name.clone()),
+        controller: spec
+            .controller
+            .unwrap_or(robot.default_controller())
+            .name()
+            .into(),
+        control_rate_hz: spec.config.control_rate_hz,
     }
 }

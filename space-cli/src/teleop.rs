@@ -6,9 +6,9 @@
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
-use space_core::calib::CalibParams;
+use space_core::calib::{run_calibration, CalibParams};
 use space_core::dataset::{Episode, EpisodeMeta};
-use space_core::{ActionAdapter, ValidAdapterParams};
+use space_core::{ActionAdapter, CalibrationFit, ValidAdapterParams};
 use space_sim::replay::{self, ReplayError, TeleopParams};
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::{AnyArm, HardwareUnit, RobotKind};
@@ -72,7 +72,7 @@ pub fn record_teleop_episodes(
 /// Calibrate `robot` (`spec`) with `calib`, then replay every episode from
 /// the home pose by its commands and by its state deltas through the
 /// adapter (which keeps learning online across the episodes). Returns the
-/// per-episode errors and the adapter as it ends.
+/// per-episode errors, the adapter as it ends and its calibration fit.
 pub fn replay_on(
     robot: RobotKind,
     spec: &ArmSpec,
@@ -80,19 +80,15 @@ pub fn replay_on(
     calib: &CalibParams,
     rng: &mut rand_chacha::ChaCha8Rng,
     progress: &dyn Fn(),
-) -> Result<(Vec<EpisodeResult>, ActionAdapter)> {
+) -> Result<(Vec<EpisodeResult>, ActionAdapter, CalibrationFit)> {
     let calib = calib.check()?;
     let mut arm = AnyArm::new(robot, spec)?;
-    let (mut adapter, _) = replay::calibrate(
-        &mut arm,
-        &calib,
-        ValidAdapterParams::default(),
-        rng,
-        |a, _| {
-            a.reset_home()
-                .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
-        },
-    )?;
+    // `space_sim::replay::calibrate`, keeping the fit.
+    let data = run_calibration(&mut arm, &calib, 0.0, rng, |a, _| {
+        a.reset_home()
+            .map_err(|e| space_core::Error::arm_fault("the reset to home", e))
+    })?;
+    let (mut adapter, fit) = ActionAdapter::calibrate(data.pairs(), ValidAdapterParams::default())?;
     progress();
     let mut out = Vec::new();
     for ep in episodes {
@@ -108,5 +104,5 @@ pub fn replay_on(
         });
         progress();
     }
-    Ok((out, adapter))
+    Ok((out, adapter, fit))
 }

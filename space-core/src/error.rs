@@ -122,6 +122,32 @@ pub enum Error {
         /// What the policy reported.
         reason: String,
     },
+    /// A saved adapter file is malformed, of an unknown format, or states a
+    /// channel layout, unit or rotation convention this build does not read.
+    #[error("{file}: {reason}")]
+    AdapterFile {
+        /// The file's path as given (`adapter JSON` for text).
+        file: String,
+        /// What is wrong, in words.
+        reason: String,
+    },
+    /// A saved adapter was calibrated on another robot model, controller or
+    /// control rate than the one it is about to drive.
+    #[error("{file} was calibrated on {recorded}; this run is {deployed}")]
+    AdapterMismatch {
+        /// The file's path as given.
+        file: String,
+        /// Where it was calibrated: `ur5 (ur5 controller) at 15 Hz`.
+        recorded: String,
+        /// Where it would run, in the same words.
+        deployed: String,
+    },
+    /// A call came before the one it needs (a callback front-end's order).
+    #[error("called out of order: {what}")]
+    CallOrder {
+        /// Which call, and what it needs first.
+        what: &'static str,
+    },
 }
 
 /// `Result` with the `space-core` [`Error`].

@@ -46,12 +46,14 @@ unsafe impl GlobalAlloc for Capped {
 #[global_allocator]
 static ALLOCATOR: Capped = Capped;
 
+#[cfg(feature = "mcap")]
 #[path = "../../fuzz/src/mcap_reader.rs"]
 mod mcap_reader;
 
 #[path = "../../fuzz/src/adapter_update.rs"]
 mod adapter_update;
 
+#[cfg(feature = "mcap")]
 #[test]
 fn mcap_reader_seeds_read_cleanly() {
     let seeds = seeds("mcap_reader");
@@ -66,6 +68,7 @@ fn mcap_reader_seeds_read_cleanly() {
     }
 }
 
+#[cfg(feature = "mcap")]
 #[test]
 fn mcap_reader_regressions() {
     for (path, bytes) in regressions("mcap_reader") {

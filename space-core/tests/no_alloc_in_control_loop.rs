@@ -1,10 +1,11 @@
-//! `ActionAdapter::command` / `observe` and an executor tick allocate nothing:
-//! checked with the counting global allocator of `space-testkit` in this test
-//! binary.
+//! `ActionAdapter::command` / `observe`, an executor tick and the callback
+//! front-end's per-tick calls (`on_state`, `on_observation`, `next_command`)
+//! allocate nothing: checked with the counting global allocator of
+//! `space-testkit` in this test binary.
 
-use space_core::exec::{ExecParams, Execution, Executor};
+use space_core::exec::{CallbackExecutor, CallbackParams, ExecParams, Execution, Executor};
 use space_core::linear_arm::{ConstantPolicy, LinearArm};
-use space_core::{ActionAdapter, ActionTarget, AdapterParams, Mat6, UpdateRule, Vec6};
+use space_core::{ActionAdapter, ActionTarget, AdapterParams, Arm, Mat6, UpdateRule, Vec6};
 use space_testkit::alloc::{allocations_during, CountingAllocator};
 
 #[global_allocator]
@@ -59,5 +60,46 @@ fn control_loop_does_not_allocate() {
             n, 0,
             "executor tick allocated {n} times (ensemble {ensemble:?})"
         );
+    }
+}
+
+// The callback front-end over a whole run: state, observation when due,
+// command, the arm's tick, the pose that ends it; a hold and a missed
+// state on the way.
+#[test]
+fn callback_front_end_does_not_allocate() {
+    for ensemble in [None, Some(0.1)] {
+        let params = AdapterParams::default().check().unwrap();
+        let ad = ActionAdapter::new(Mat6::identity() * 2.0, Vec6::zeros(), params);
+        let mut arm = LinearArm::new(Mat6::identity() * 0.5, Vec6::zeros());
+        let mut pol = ConstantPolicy::new(Vec6::repeat(0.001), 1.0, 16, ActionTarget::StateDelta);
+        let ep = ExecParams {
+            execute: if ensemble.is_some() { 1 } else { 4 },
+            ensemble_decay: ensemble,
+        };
+        let cb = CallbackParams::default().check().unwrap();
+        let mut ex = CallbackExecutor::new(Execution::Adapter(ad), ep, 16, cb).unwrap();
+        let mut stamp = 0;
+        let n = allocations_during(|| {
+            ex.on_state(arm.tcp_to_base(), stamp);
+            for i in 0..200 {
+                if ex.needs_observation() {
+                    ex.on_observation(&arm.tcp_to_base(), &mut pol).unwrap();
+                }
+                let cmd = ex.next_command(stamp).unwrap();
+                let tick = arm.step(&cmd.command, cmd.gripper).unwrap();
+                stamp = tick.timestamp_ns;
+                if i % 50 != 7 {
+                    ex.on_state(tick.tcp_to_base, stamp);
+                }
+            }
+            assert!(ex.next_command(stamp + 1_000_000_000).is_none());
+        });
+        assert_eq!(
+            n, 0,
+            "callback front-end allocated {n} times (ensemble {ensemble:?})"
+        );
+        assert_eq!(ex.stats().missed_states, 4);
+        assert!(ex.adapter().unwrap().stats().updates > 150);
     }
 }

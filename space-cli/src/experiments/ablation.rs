@@ -89,7 +89,7 @@ fn tracking(r: &Runner, gain_tuned: &EvalSetting) -> Result<Tracking> {
         &|| {},
     )?;
     let spec = gain_tuned.arm.clone();
-    let (res, _) = replay_on(
+    let (res, _, _) = replay_on(
         RobotKind::Fr3,
         &spec,
         &eps,

@@ -163,7 +163,8 @@ fn replay_trace(r: &Runner) -> Result<[Vec<f64>; 2]> {
     let eps = teleop(r, RobotKind::Ur5, 1, &mut rng)?;
     let spec = target(r, HardwareUnit::fr3_unit_1());
     let calib = CalibParams::default();
-    let (_, mut adapter) = replay_on(RobotKind::Fr3, &spec, &eps[..0], &calib, &mut rng, &|| {})?;
+    let (_, mut adapter, _) =
+        replay_on(RobotKind::Fr3, &spec, &eps[..0], &calib, &mut rng, &|| {})?;
     let mut arm = AnyArm::new(RobotKind::Fr3, &spec)?;
     let recorded: Vec<Pose> = eps[0].poses().copied().collect();
     arm.reset_home()?;
@@ -206,7 +207,7 @@ pub(super) fn calib_traj(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
                     pattern,
                     ..Default::default()
                 };
-                let (res, _) = replay_on(RobotKind::Fr3, &spec, &fr3, &calib, &mut rng, &|| {})?;
+                let (res, _, _) = replay_on(RobotKind::Fr3, &spec, &fr3, &calib, &mut rng, &|| {})?;
                 out.push(avg(&res).1);
             }
             r.cache().store(name, &(n, r.seed(), &out))?;

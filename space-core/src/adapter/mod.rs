@@ -10,6 +10,11 @@
 //!   `b ← b − μ e`), or by normalised LMS, or by recursive least squares with
 //!   a forgetting factor ([`UpdateRule`]).
 //! - [`ActionAdapter::reset`] restores `W0, b0` bit for bit.
+//! - Saved: [`AdapterFile`] (`adapter.json`, format 2) holds the adapter
+//!   with `W` row-major and the robot, unit, controller, control rate,
+//!   calibration and fit it came from, and refuses to drive another robot,
+//!   controller or rate ([`AdapterFile::check_setup`]); format-1 files
+//!   (column-major `W`, no provenance) still load ([`mod@file`]).
 //!
 //! Every vector is `[lin xyz (m); rotvec xyz (rad)]` in the robot's base
 //! frame, SI units with no normalisation (docs/conventions.md). The gripper channel never
@@ -20,6 +25,13 @@ use crate::{Error, Mat6, Result, Vec6};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub mod file;
+
+pub use file::{
+    AdapterFile, AdapterProvenance, AdapterSetup, CalibrationRecord, FitRecord, SetupCheck,
+    ADAPTER_FORMAT,
+};
 
 /// 7×7 matrix over the augmented regressor `[Δp; 1]` (RLS covariance).
 pub type Mat7 = SMatrix<f64, 7, 7>;
@@ -450,7 +462,10 @@ pub enum ObserveOutcome {
 /// assert!((adapter.w()[(0, 0)] - 2.0).abs() < 1e-15);
 /// # Ok::<(), space_core::Error>(())
 /// ```
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+///
+/// Saved and loaded as JSON through [`AdapterFile`] (format 2; `to_json`,
+/// `save` write one without provenance).
+#[derive(Clone, Debug, PartialEq)]
 pub struct ActionAdapter {
     w0: Mat6,
     b0: Vec6,
@@ -704,54 +719,30 @@ impl ActionAdapter {
         &self.stats
     }
 
-    /// The state as JSON.
+    /// The state as format-2 JSON without provenance (see [`AdapterFile`]
+    /// for a file that records where the adapter was calibrated).
     pub fn to_json(&self) -> Result<String> {
-        serde_json::to_string_pretty(self).map_err(|source| Error::Json {
-            what: "action adapter".into(),
-            source,
-        })
+        AdapterFile::new(self.clone(), None).to_json()
     }
 
-    /// An adapter from JSON written by [`ActionAdapter::to_json`]; the
-    /// parameters are validated again.
+    /// An adapter from format-2 or format-1 JSON (its provenance, if any,
+    /// is dropped: [`AdapterFile::from_json`] keeps it); the parameters are
+    /// validated again.
     pub fn from_json(s: &str) -> Result<Self> {
-        let a: Self = serde_json::from_str(s).map_err(|source| Error::Json {
-            what: "action adapter".into(),
-            source,
-        })?;
-        let finite =
-            a.w0.iter()
-                .chain(a.b0.iter())
-                .chain(a.w.iter())
-                .chain(a.b.iter())
-                .all(|v| v.is_finite());
-        if !finite {
-            return Err(Error::NonFinite {
-                what: "adapter parameters in JSON",
-            });
-        }
-        Ok(a)
+        AdapterFile::from_json(s).map(AdapterFile::into_adapter)
     }
 
-    /// Save as JSON, atomically (temp file + rename).
+    /// Save as format-2 JSON without provenance, atomically (temp file +
+    /// rename); [`AdapterFile::save`] records the provenance too.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let json = self.to_json()?;
-        crate::util::write_atomic(path, json.as_bytes())
+        AdapterFile::new(self.clone(), None).save(path)
     }
 
-    /// Load from a JSON file written by [`ActionAdapter::save`].
+    /// Load from a JSON file (format 2 or 1), dropping its provenance;
+    /// [`AdapterFile::load`] keeps it, and a consumer that can check the
+    /// setup should use that.
     pub fn load(path: &Path) -> Result<Self> {
-        let s = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_json(&s).map_err(|e| match e {
-            Error::Json { source, .. } => Error::Json {
-                what: path.display().to_string(),
-                source,
-            },
-            other => other,
-        })
+        AdapterFile::load(path).map(AdapterFile::into_adapter)
     }
 }
 

@@ -1,5 +1,9 @@
 //! Episode datasets in MCAP.
 //!
+//! The episode types ([`Episode`], [`EpisodeMeta`], [`Step`], ...) are always
+//! here; the MCAP reader and writer (and the schema constants) need the
+//! `mcap` cargo feature, on by default (it pulls zstd and lz4, which are C).
+//!
 //! An [`Episode`] is its [`EpisodeMeta`] (robot, hardware unit, controller and
 //! gains, control rate, task, instruction, seed, source kind) and a stream of
 //! [`Step`]s (timestamp, TCP pose, gripper, optional executed command,
@@ -47,6 +51,7 @@
 //! target and renames it over the target in [`DatasetWriter::finish`].
 //!
 //! ```
+//! # #[cfg(feature = "mcap")] {
 //! use space_core::dataset::{read_episodes, write_episodes, Episode, EpisodeMeta, Step};
 //! let dir = tempfile::tempdir().unwrap();
 //! let path = dir.path().join("demo.mcap");
@@ -56,6 +61,7 @@
 //! };
 //! write_episodes(&path, std::slice::from_ref(&episode)).unwrap();
 //! assert_eq!(read_episodes(&path).unwrap(), vec![episode]);
+//! # }
 //! ```
 
 use std::collections::BTreeMap;
@@ -64,19 +70,26 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Pose, RotationConvention, Vec6};
 
+#[cfg(feature = "mcap")]
 mod chunk_guard;
+#[cfg(feature = "mcap")]
 mod format;
+#[cfg(feature = "mcap")]
 mod reader;
+#[cfg(feature = "mcap")]
 mod writer;
 
-#[cfg(test)]
+#[cfg(all(test, feature = "mcap"))]
 mod tests;
 
+#[cfg(feature = "mcap")]
 pub use format::{
     BASE_FRAME_ID, EPISODE_SCHEMA_NAME, EPISODE_TOPIC, POSE_SCHEMA, POSE_SCHEMA_NAME, POSE_TOPIC,
     STEP_SCHEMA, STEP_SCHEMA_NAME, STEP_TOPIC,
 };
+#[cfg(feature = "mcap")]
 pub use reader::{read_episodes, read_episodes_partial, EpisodeReader, PartialRead};
+#[cfg(feature = "mcap")]
 pub use writer::{write_episodes, ChunkCompression, DatasetWriter, WriterOptions};
 
 /// Where an episode's motion came from.

@@ -16,6 +16,22 @@
 //!
 //! A tick does not allocate: buffers are sized when the executor is built.
 //!
+//! # Two front-ends, one executor
+//!
+//! [`Executor::tick`] drives a blocking [`Arm`]: observe, plan if due,
+//! command, wait for the tick to end, update. A control stack that calls
+//! back instead (a ROS 2 node's timer and state subscription, a driver's
+//! real-time callback) uses [`CallbackExecutor`]:
+//! [`on_observation`](CallbackExecutor::on_observation) (query the policy,
+//! start a chunk), [`next_command`](CallbackExecutor::next_command) (the
+//! command of this control tick, or a [`Hold`]) and
+//! [`on_state`](CallbackExecutor::on_state) (the pose that ends the tick:
+//! the observed delta and the adapter update). Both are thin layers over
+//! one private core (chunk ring and index, ensembling, the action →
+//! command step, the freshness check and the update), so `tick` is those
+//! three calls with `Arm::step` between them, and gives the same commands
+//! bit for bit (`tests/callback_front_end.rs`).
+//!
 //! # Missing and late pose readings
 //!
 //! The adapter learns only from deltas between two regularly timed pose
@@ -31,6 +47,12 @@ use crate::adapter::{ActionAdapter, ObserveOutcome};
 use crate::interfaces::{Action, ActionTarget, Arm, ArmTick, Policy};
 use crate::{CartesianDelta, Error, Pose, Result, RotationConvention, Vec6};
 use serde::{Deserialize, Serialize};
+
+mod callback;
+
+pub use callback::{
+    CallbackExecutor, CallbackParams, CallbackStats, Hold, NextCommand, TickObservation,
+};
 
 /// The name of an [`Execution`]: how an executor turns a policy's action
 /// into a command (for configuration, reports and checks; it carries no
@@ -215,26 +237,12 @@ pub struct TickReport {
     pub fresh: bool,
 }
 
-/// Algorithm 1's executor (see the module docs).
-///
-/// ```
-/// use space_core::exec::{ExecParams, Execution, Executor};
-/// use space_core::linear_arm::{LinearArm, ConstantPolicy};
-/// use space_core::{ActionAdapter, ActionTarget, AdapterParams, Mat6, Vec6};
-/// // An arm that achieves half of every command.
-/// let mut arm = LinearArm::new(Mat6::identity() * 0.5, Vec6::zeros());
-/// let step = Vec6::new(0.005, 0.0, 0.0, 0.0, 0.0, 0.0);
-/// let mut policy = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
-/// let adapter = ActionAdapter::new(Mat6::identity() * 2.0, Vec6::zeros(), AdapterParams::default().check()?);
-/// let mut exec = Executor::new(Execution::Adapter(adapter), ExecParams::default(), 16)?;
-/// for _ in 0..10 {
-///     exec.tick(&mut arm, &mut policy)?;
-/// }
-/// assert!((arm.pose().position.x - (0.5 + 0.05)).abs() < 1e-12);
-/// # Ok::<(), space_core::Error>(())
-/// ```
+/// The logic both front-ends share ([`Executor`] and
+/// [`CallbackExecutor`]): the chunk ring and index, temporal ensembling, the
+/// action → command step, and the adapter update from one observed tick
+/// with its freshness check.
 #[derive(Clone, Debug)]
-pub struct Executor {
+pub(crate) struct Core {
     execution: Execution,
     params: ExecParams,
     horizon: usize,
@@ -253,13 +261,20 @@ pub struct Executor {
     /// Delta accumulation: chunk anchor pose and running sum.
     anchor: Pose,
     accum: Vec6,
-    /// Time stamp of the previous tick's pose sample, ns (`None` after a reset).
+    /// Time stamp of the previous pose sample, ns (`None` after a reset).
     last_sample_ns: Option<u64>,
 }
 
-impl Executor {
-    /// An executor for a policy with chunk length `horizon`.
-    pub fn new(execution: Execution, params: ExecParams, horizon: usize) -> Result<Self> {
+/// What [`Core::observe`] found for one executed tick.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Observed {
+    pub(crate) delta_obs: Vec6,
+    pub(crate) fresh: bool,
+    pub(crate) adapter: Option<ObserveOutcome>,
+}
+
+impl Core {
+    pub(crate) fn new(execution: Execution, params: ExecParams, horizon: usize) -> Result<Self> {
         params.check(horizon, execution.mode())?;
         let slots = if params.ensemble_decay.is_some() {
             horizon
@@ -282,41 +297,15 @@ impl Executor {
         })
     }
 
-    /// The mode.
-    #[must_use]
-    pub fn mode(&self) -> ExecMode {
-        self.execution.mode()
-    }
-
-    /// How actions become commands, with the adapter in adapter mode.
-    #[must_use]
-    pub fn execution(&self) -> &Execution {
+    pub(crate) fn execution(&self) -> &Execution {
         &self.execution
     }
 
-    /// The adapter, in adapter mode.
-    #[must_use]
-    pub fn adapter(&self) -> Option<&ActionAdapter> {
-        self.execution.adapter()
+    pub(crate) fn execution_mut(&mut self) -> &mut Execution {
+        &mut self.execution
     }
 
-    /// Mutable access to the adapter (recalibration, limits), in adapter mode.
-    pub fn adapter_mut(&mut self) -> Option<&mut ActionAdapter> {
-        self.execution.adapter_mut()
-    }
-
-    /// Start a new, independent rollout: forget queued chunks and reset the
-    /// adapter to `W0, b0`.
-    pub fn reset(&mut self) {
-        self.reset_keep_adapter();
-        if let Some(a) = self.adapter_mut() {
-            a.reset();
-        }
-    }
-
-    /// Start a new rollout but keep the adapter's learned state (the
-    /// "online continuous" ablation).
-    pub fn reset_keep_adapter(&mut self) {
+    pub(crate) fn reset_keep_adapter(&mut self) {
         self.filled = 0;
         self.next_slot = 0;
         self.pos = 0;
@@ -325,16 +314,46 @@ impl Executor {
         self.last_sample_ns = None;
     }
 
-    fn need_plan(&self) -> bool {
+    /// Refuses a policy whose target or chunk length does not fit.
+    pub(crate) fn check_policy<O, P: Policy<O>>(&self, policy: &P) -> Result<()> {
+        let mode = self.execution.mode();
+        let needed = mode.required_target();
+        if policy.target() != needed {
+            return Err(Error::InvalidParameter {
+                name: "mode",
+                value: format!("{mode:?}"),
+                reason: format!(
+                    "this mode needs a policy that predicts {needed:?}, the policy predicts {:?}",
+                    policy.target()
+                ),
+            });
+        }
+        if policy.horizon() != self.horizon {
+            return Err(Error::ShapeMismatch {
+                expected: format!("policy horizon {}", self.horizon),
+                got: policy.horizon().to_string(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether the next command needs a new chunk first.
+    pub(crate) fn need_plan(&self) -> bool {
         self.filled == 0 || self.params.ensemble_decay.is_some() || self.pos >= self.params.execute
     }
 
-    fn plan<A: Arm, P: Policy<A::Obs>>(&mut self, arm: &mut A, policy: &mut P) -> Result<()> {
-        let obs = arm.observe()?;
+    /// Query the policy on `obs` and start a new chunk, anchored (delta
+    /// accumulation) at `anchor`, the TCP pose at the observation.
+    pub(crate) fn plan<O, P: Policy<O>>(
+        &mut self,
+        obs: &O,
+        anchor: Pose,
+        policy: &mut P,
+    ) -> Result<()> {
         let slot = self.next_slot;
         let h = self.horizon;
         let chunk = &mut self.chunks[slot * h..(slot + 1) * h];
-        policy.act(&obs, chunk)?;
+        policy.act(obs, chunk)?;
         let conv = policy.rotation_convention();
         for (k, a) in chunk.iter_mut().enumerate() {
             if !(a.motion.iter().all(|v| v.is_finite()) && a.gripper.is_finite()) {
@@ -350,7 +369,7 @@ impl Executor {
         self.next_slot = (slot + 1) % self.starts.len();
         self.filled = (self.filled + 1).min(self.starts.len());
         self.pos = 0;
-        self.anchor = arm.tcp_to_base();
+        self.anchor = anchor;
         self.accum = Vec6::zeros();
         Ok(())
     }
@@ -387,36 +406,11 @@ impl Executor {
         }
     }
 
-    /// Run one control tick: re-plan if due, pick the action, command the
-    /// arm, observe the motion and (adapter mode) update the adapter.
-    pub fn tick<A: Arm, P: Policy<A::Obs>>(
-        &mut self,
-        arm: &mut A,
-        policy: &mut P,
-    ) -> Result<TickReport> {
-        let needed = self.mode().required_target();
-        if policy.target() != needed {
-            return Err(Error::InvalidParameter {
-                name: "mode",
-                value: format!("{:?}", self.mode()),
-                reason: format!(
-                    "this mode needs a policy that predicts {needed:?}, the policy predicts {:?}",
-                    policy.target()
-                ),
-            });
-        }
-        if policy.horizon() != self.horizon {
-            return Err(Error::ShapeMismatch {
-                expected: format!("policy horizon {}", self.horizon),
-                got: policy.horizon().to_string(),
-            });
-        }
-        let replanned = self.need_plan();
-        if replanned {
-            self.plan(arm, policy)?;
-        }
+    /// The current tick's action and the command for it from the TCP pose
+    /// `p_t` sampled just before it. Needs a planned chunk (`!need_plan()`
+    /// or a plan just made); [`Core::advance`] moves on to the next tick.
+    pub(crate) fn command(&mut self, p_t: &Pose) -> (Action, Vec6) {
         let action = self.current_action();
-        let p_t = arm.tcp_to_base();
         let commanded = match &mut self.execution {
             Execution::Command | Execution::Raw => action.motion,
             Execution::Adapter(a) => a.command(&action.motion),
@@ -430,26 +424,56 @@ impl Executor {
                 p_t.delta_to(&target).to_rotvec6()
             }
         };
-        let arm_tick = arm.step(&commanded, action.gripper)?;
-        let delta_obs = p_t.delta_to(&arm_tick.tcp_to_base).to_rotvec6();
-        let fresh = self.sample_is_regular(arm_tick.timestamp_ns, arm.control_rate_hz());
-        self.last_sample_ns = Some(arm_tick.timestamp_ns);
-        let adapter = match &mut self.execution {
-            Execution::Adapter(a) if fresh => Some(a.observe(&delta_obs, &arm_tick.executed)),
-            _ => None,
-        };
+        (action, commanded)
+    }
+
+    /// The command of this tick went out: the next one is the chunk's next.
+    pub(crate) fn advance(&mut self) {
         self.pos += 1;
         self.tick += 1;
-        Ok(TickReport {
-            action: action.motion,
-            gripper: action.gripper,
-            commanded,
-            arm: arm_tick,
+    }
+
+    /// One executed tick observed: the delta from `p_t` (sampled before the
+    /// command) to `p_t1` (sampled at `stamp_ns`, at its end), its freshness
+    /// at `rate_hz`, and (adapter mode, fresh only) the adapter update from
+    /// the command the arm `executed`.
+    pub(crate) fn observe(
+        &mut self,
+        p_t: &Pose,
+        p_t1: &Pose,
+        stamp_ns: u64,
+        executed: &Vec6,
+        rate_hz: f64,
+    ) -> Observed {
+        let delta_obs = p_t.delta_to(p_t1).to_rotvec6();
+        let fresh = self.sample_is_regular(stamp_ns, rate_hz);
+        self.last_sample_ns = Some(stamp_ns);
+        let adapter = match &mut self.execution {
+            Execution::Adapter(a) if fresh => Some(a.observe(&delta_obs, executed)),
+            _ => None,
+        };
+        Observed {
             delta_obs,
-            replanned,
-            adapter,
             fresh,
-        })
+            adapter,
+        }
+    }
+
+    /// A pose sample that ends no commanded tick: the next delta starts at
+    /// it. Right after a reset there is no previous sample to time it
+    /// against, and the first tick's sample is taken as is, as in
+    /// [`Executor::tick`].
+    pub(crate) fn note_sample(&mut self, stamp_ns: u64) {
+        if self.last_sample_ns.is_some() {
+            self.last_sample_ns = Some(stamp_ns);
+        }
+    }
+
+    /// The next delta starts at a sample taken at `stamp_ns`, whether or not
+    /// the executor was just reset (a command went out and was never
+    /// observed: the next delta spans it, and must be timed).
+    pub(crate) fn set_reference_sample(&mut self, stamp_ns: u64) {
+        self.last_sample_ns = Some(stamp_ns);
     }
 
     /// Whether a sample at `now_ns` follows the previous one by one control
@@ -464,6 +488,114 @@ impl Executor {
         let period_ns = 1e9 / rate_hz;
         let gap = (now_ns - last) as f64;
         !period_ns.is_finite() || (gap >= 0.5 * period_ns && gap <= 1.5 * period_ns)
+    }
+}
+
+/// Algorithm 1's executor over a blocking [`Arm`] (see the module docs);
+/// [`CallbackExecutor`] is the same logic for a control stack that calls
+/// back instead.
+///
+/// ```
+/// use space_core::exec::{ExecParams, Execution, Executor};
+/// use space_core::linear_arm::{LinearArm, ConstantPolicy};
+/// use space_core::{ActionAdapter, ActionTarget, AdapterParams, Mat6, Vec6};
+/// // An arm that achieves half of every command.
+/// let mut arm = LinearArm::new(Mat6::identity() * 0.5, Vec6::zeros());
+/// let step = Vec6::new(0.005, 0.0, 0.0, 0.0, 0.0, 0.0);
+/// let mut policy = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
+/// let adapter = ActionAdapter::new(Mat6::identity() * 2.0, Vec6::zeros(), AdapterParams::default().check()?);
+/// let mut exec = Executor::new(Execution::Adapter(adapter), ExecParams::default(), 16)?;
+/// for _ in 0..10 {
+///     exec.tick(&mut arm, &mut policy)?;
+/// }
+/// assert!((arm.pose().position.x - (0.5 + 0.05)).abs() < 1e-12);
+/// # Ok::<(), space_core::Error>(())
+/// ```
+#[derive(Clone, Debug)]
+pub struct Executor {
+    core: Core,
+}
+
+impl Executor {
+    /// An executor for a policy with chunk length `horizon`.
+    pub fn new(execution: Execution, params: ExecParams, horizon: usize) -> Result<Self> {
+        Ok(Self {
+            core: Core::new(execution, params, horizon)?,
+        })
+    }
+
+    /// The mode.
+    #[must_use]
+    pub fn mode(&self) -> ExecMode {
+        self.core.execution().mode()
+    }
+
+    /// How actions become commands, with the adapter in adapter mode.
+    #[must_use]
+    pub fn execution(&self) -> &Execution {
+        self.core.execution()
+    }
+
+    /// The adapter, in adapter mode.
+    #[must_use]
+    pub fn adapter(&self) -> Option<&ActionAdapter> {
+        self.core.execution().adapter()
+    }
+
+    /// Mutable access to the adapter (recalibration, limits), in adapter mode.
+    pub fn adapter_mut(&mut self) -> Option<&mut ActionAdapter> {
+        self.core.execution_mut().adapter_mut()
+    }
+
+    /// Start a new, independent rollout: forget queued chunks and reset the
+    /// adapter to `W0, b0`.
+    pub fn reset(&mut self) {
+        self.reset_keep_adapter();
+        if let Some(a) = self.adapter_mut() {
+            a.reset();
+        }
+    }
+
+    /// Start a new rollout but keep the adapter's learned state (the
+    /// "online continuous" ablation).
+    pub fn reset_keep_adapter(&mut self) {
+        self.core.reset_keep_adapter();
+    }
+
+    /// Run one control tick: re-plan if due, pick the action, command the
+    /// arm, observe the motion and (adapter mode) update the adapter.
+    pub fn tick<A: Arm, P: Policy<A::Obs>>(
+        &mut self,
+        arm: &mut A,
+        policy: &mut P,
+    ) -> Result<TickReport> {
+        self.core.check_policy(policy)?;
+        let replanned = self.core.need_plan();
+        if replanned {
+            let obs = arm.observe()?;
+            self.core.plan(&obs, arm.tcp_to_base(), policy)?;
+        }
+        let p_t = arm.tcp_to_base();
+        let (action, commanded) = self.core.command(&p_t);
+        let arm_tick = arm.step(&commanded, action.gripper)?;
+        self.core.advance();
+        let seen = self.core.observe(
+            &p_t,
+            &arm_tick.tcp_to_base,
+            arm_tick.timestamp_ns,
+            &arm_tick.executed,
+            arm.control_rate_hz(),
+        );
+        Ok(TickReport {
+            action: action.motion,
+            gripper: action.gripper,
+            commanded,
+            arm: arm_tick,
+            delta_obs: seen.delta_obs,
+            replanned,
+            adapter: seen.adapter,
+            fresh: seen.fresh,
+        })
     }
 }
 
