@@ -62,6 +62,10 @@ fn loss_falls_and_a_tiny_dataset_is_fitted() {
         epochs: 1000,
         batch_size: 18,
         val_fraction: 0.0,
+        // a capacity test: no input noise, and the per-channel scale the
+        // 1e-4 threshold is stated in
+        obs_noise: 0.0,
+        action_scale: space_policy::ActionScale::PerChannel,
         optimizer: OptimizerConfig {
             lr: 3e-3,
             warmup_steps: 20,

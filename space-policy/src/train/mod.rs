@@ -901,7 +901,7 @@ mod tests {
         assert!(names.iter().all(|n| seen.insert(n.clone())), "{names:?}");
         for n in &names {
             assert!(
-                !n.starts_with("task/tcp."),
+                !n.starts_with("task/tcp.pos.") && !n.starts_with("task/tcp.rot6d."),
                 "{n} repeats the fixed TCP pose"
             );
             assert!(n != "task/gripper.width", "{n} repeats gripper_width");
