@@ -17,7 +17,7 @@ use space_core::{
 use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
 use space_sim::tasks::rollout::{rollout, RolloutOptions, RolloutOutcome};
-use space_sim::tasks::{Task, TaskConfig, TaskObs};
+use space_sim::tasks::{Layout, Task, TaskConfig, TaskObs};
 use space_sim::{AnyTaskEnv, FaultPlan, RobotKind};
 
 /// A task on the robot `robot` for `spec` (always the rapier plant).
@@ -266,6 +266,40 @@ pub struct EvalSetting {
     /// Faults injected into every rollout (not into the calibration).
     #[serde(default, skip_serializing_if = "FaultPlan::is_empty")]
     pub faults: FaultPlan,
+    /// Which layouts the rollouts run on: the evaluation layouts (default)
+    /// or the validation layouts of model selection (`space train
+    /// --val-every`).
+    #[serde(default, skip_serializing_if = "LayoutSet::is_evaluation")]
+    pub layouts: LayoutSet,
+}
+
+/// The layouts an evaluation's rollouts run on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LayoutSet {
+    /// Rollout `i`: evaluation layout `i mod 10` jittered by seed `seed + i`
+    /// ([`Task::eval_layout`]).
+    #[default]
+    Evaluation,
+    /// Rollout `i`: validation layout `i` with seed `seed + i`
+    /// ([`Task::validation_layout`]; never an evaluation layout).
+    Validation,
+}
+
+impl LayoutSet {
+    /// Whether this is [`LayoutSet::Evaluation`] (left out of results.json).
+    pub fn is_evaluation(&self) -> bool {
+        *self == Self::Evaluation
+    }
+
+    /// Rollout `i`'s layout of `task` for base seed `seed`.
+    pub fn layout(self, task: &Task, i: usize, seed: u64) -> Layout {
+        let s = seed.wrapping_add(i as u64);
+        match self {
+            Self::Evaluation => task.eval_layout(i, s),
+            Self::Validation => task.validation_layout(i, s),
+        }
+    }
 }
 
 /// What the calibration before an evaluation gave.
@@ -350,9 +384,31 @@ fn adapter_params(setting: &EvalSetting) -> ValidAdapterParams {
     p
 }
 
+/// What [`prepare`] makes of a setting before its rollouts: the calibrated
+/// adapter, the arm to deploy and what the calibration gave. It depends on
+/// the setting alone, not on the policy, so one preparation serves every
+/// evaluation of the setting ([`evaluate_prepared`]).
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// The adapter the executor starts every rollout from (adapter executors).
+    pub adapter: Option<ActionAdapter>,
+    /// The arm the rollouts run on (the setting's, or gain tuning's choice).
+    pub arm: ArmSpec,
+    /// What the calibration gave.
+    pub calibration: Option<CalibSummary>,
+}
+
 /// Calibrate (and for gain tuning, search the gains) as the setting asks.
-/// Returns the adapter, the arm spec to deploy and the summary.
-pub fn prepare(
+pub fn prepare(setting: &EvalSetting) -> Result<Prepared> {
+    let (adapter, arm, calibration) = prepare_parts(setting)?;
+    Ok(Prepared {
+        adapter,
+        arm,
+        calibration,
+    })
+}
+
+fn prepare_parts(
     setting: &EvalSetting,
 ) -> Result<(Option<ActionAdapter>, ArmSpec, Option<CalibSummary>)> {
     let task = Task::new(setting.task.clone())?;
@@ -443,6 +499,13 @@ pub fn evaluate(
     shard: Shard,
     progress: &(dyn Fn() + Sync),
 ) -> Result<EvalOutcome> {
+    check_target(setting, policy)?;
+    let prepared = prepare(setting)?;
+    evaluate_prepared(setting, &prepared, policy, shard, progress)
+}
+
+/// Fails when the setting's executor cannot run `policy`'s actions.
+fn check_target(setting: &EvalSetting, policy: &SimPolicy) -> Result<()> {
     let needed = setting.executor.mode().required_target();
     let has = Policy::<TaskObs>::target(policy);
     if has != needed {
@@ -453,7 +516,27 @@ pub fn evaluate(
             has
         );
     }
-    let (adapter, spec, calibration) = prepare(setting)?;
+    Ok(())
+}
+
+/// [`evaluate`] with the calibration done beforehand by [`prepare`] for
+/// this `setting` (so several policies, e.g. the checkpoints of one
+/// training run, are evaluated after one calibration). The same outcome as
+/// [`evaluate`].
+pub fn evaluate_prepared(
+    setting: &EvalSetting,
+    prepared: &Prepared,
+    policy: &SimPolicy,
+    shard: Shard,
+    progress: &(dyn Fn() + Sync),
+) -> Result<EvalOutcome> {
+    check_target(setting, policy)?;
+    let Prepared {
+        adapter,
+        arm: spec,
+        calibration,
+    } = prepared;
+    let calibration = calibration.clone();
     let task = Task::new(setting.task.clone())?;
     let horizon = Policy::<TaskObs>::horizon(policy);
     let make_exec = || {
@@ -461,13 +544,13 @@ pub fn evaluate(
         Executor::new(execution, setting.exec, horizon)
     };
     let indices = shard.indices(setting.rollouts);
-    let layout = |i: usize| task.eval_layout(i, setting.seed.wrapping_add(i as u64));
+    let layout = |i: usize| setting.layouts.layout(&task, i, setting.seed);
     let options = RolloutOptions {
         continuous: setting.continuous,
         trace: setting.trace,
     };
     let outcomes: Vec<RolloutOutcome> = if setting.continuous {
-        let mut env = rollout_env(setting, &task, &spec)?;
+        let mut env = rollout_env(setting, &task, spec)?;
         let mut exec = make_exec()?;
         let mut pol = policy.clone();
         let mut out = Vec::new();
@@ -482,7 +565,7 @@ pub fn evaluate(
             .map_init(
                 || -> Result<(AnyTaskEnv, Executor, SimPolicy)> {
                     Ok((
-                        rollout_env(setting, &task, &spec)?,
+                        rollout_env(setting, &task, spec)?,
                         make_exec()?,
                         policy.clone(),
                     ))

@@ -464,17 +464,50 @@ fn load_policy(args: &EvalArgs) -> Result<(SimPolicy, TaskKind)> {
     Ok((policy, kind))
 }
 
+/// The setting `space eval FLAGS --task KIND` would evaluate `policy` in:
+/// `flags` are `space eval` flags (e.g. `["--robot", "ur5", "--rollouts",
+/// "10"]`), every other flag at its default, checked as `space eval`
+/// checks them, the executor chosen as it chooses it. For a policy held in
+/// memory (`space train --val-every` validates the weights being trained).
+pub(crate) fn setting_for(
+    flags: &[String],
+    policy: &SimPolicy,
+    kind: TaskKind,
+) -> Result<EvalSetting> {
+    #[derive(clap::Parser)]
+    struct Eval {
+        #[command(flatten)]
+        args: EvalArgs,
+    }
+    let words = std::iter::once("eval").chain(flags.iter().map(String::as_str));
+    let args = match <Eval as clap::Parser>::try_parse_from(words) {
+        Ok(e) => e.args,
+        Err(e) => usage!(
+            "space eval {}: {}",
+            flags.join(" "),
+            e.to_string().lines().next().unwrap_or_default()
+        ),
+    };
+    let checked = check_flags(&args)?;
+    let executor = choose_executor(&args, policy)?;
+    build_setting(&args, checked, policy, kind, executor)
+}
+
+/// The executor `space eval` runs a policy predicting `target` with when no
+/// `--executor` is given: the adapter for a Δp policy, the commands as
+/// predicted for a command policy.
+pub(crate) fn default_executor(target: ActionTarget) -> ExecutorKind {
+    match target {
+        ActionTarget::Command => ExecutorKind::Command,
+        _ => ExecutorKind::Adapter,
+    }
+}
+
 /// The executor (`--executor` or the policy's default), checked against the
 /// policy and the flags that need a particular one.
 fn choose_executor(args: &EvalArgs, policy: &SimPolicy) -> Result<ExecutorKind> {
     let target = Policy::<TaskObs>::target(policy);
-    let executor = match args.executor {
-        Some(k) => k,
-        None => match target {
-            ActionTarget::Command => ExecutorKind::Command,
-            _ => ExecutorKind::Adapter,
-        },
-    };
+    let executor = args.executor.unwrap_or_else(|| default_executor(target));
     if executor.mode().required_target() != target {
         usage!(
             "--executor {} needs a {} policy, but {} predicts {}",
@@ -550,6 +583,7 @@ fn build_setting(
         trace: args.trace,
         adapter_file: args.adapter.clone(),
         faults: checked.faults,
+        layouts: engine::LayoutSet::Evaluation,
     })
 }
 

@@ -13,6 +13,7 @@
 //! | the subcommands: their flags (`…Args`) and `run` | [`record`], [`calibrate`], [`replay`], [`train`], [`eval`], [`reproduce`], [`merge`], [`demo`] |
 //! | a bad command line: exit code 2 and one line | [`UsageError`] |
 //! | evaluating a trained policy: executors, settings, sharded parallel rollouts | [`engine`] |
+//! | closed-loop model selection while training (`train --val-every`): validation rollouts, the best checkpoint | [`selection`] |
 //! | the paper's experiments as a table of conditions and claims, and the [`experiments::Runner`] | [`experiments`], [`experiments::spec`] |
 //! | the presets' counts (`--quick`, `--full`, `--smoke`) | [`preset`] |
 //! | the results schema of `reproduce` (`results.json`) | [`results`] |
@@ -43,6 +44,7 @@ pub mod replay;
 pub mod report;
 pub mod reproduce;
 pub mod results;
+pub mod selection;
 mod sim;
 pub mod teleop;
 pub mod train;

@@ -1,4 +1,4 @@
-//! SVG plots for `reproduce` (plotters, SVG backend).
+//! SVG plots for `reproduce` and `train` (plotters, SVG backend).
 
 use anyhow::{Context, Result};
 use plotters::prelude::*;
@@ -136,6 +136,149 @@ pub(crate) fn lines(
         .border_style(BLACK)
         .draw()
         .context("plot")?;
+    root.present().context("plot")?;
+    Ok(())
+}
+
+/// One validation point of [`training_curves`]: epochs trained, success
+/// rate and its 95 % interval (all rates in [0, 1]).
+pub(crate) struct SuccessPoint {
+    pub(crate) epochs: f64,
+    pub(crate) rate: f64,
+    pub(crate) interval: (f64, f64),
+}
+
+/// The curves of a training run: training and validation loss per epoch
+/// (x: epochs trained, y: loss on a log axis; non-positive or non-finite
+/// losses are left out) and, when `success` is not empty, the validation
+/// success with its interval on a second panel below.
+pub(crate) fn training_curves(
+    path: &Path,
+    title: &str,
+    train_loss: &[(f64, f64)],
+    val_loss: &[(f64, f64)],
+    success: &[SuccessPoint],
+) -> Result<()> {
+    let height = if success.is_empty() { 420 } else { 700 };
+    let root = SVGBackend::new(path, (760, height)).into_drawing_area();
+    root.fill(&WHITE).context("plot")?;
+    let (top, bottom) = if success.is_empty() {
+        (root.clone(), None)
+    } else {
+        let (t, b) = root.split_vertically(420);
+        (t, Some(b))
+    };
+    let keep = |pts: &[(f64, f64)]| -> Vec<(f64, f64)> {
+        pts.iter()
+            .copied()
+            .filter(|&(x, y)| x.is_finite() && y.is_finite() && y > 0.0)
+            .collect()
+    };
+    let (train, val) = (keep(train_loss), keep(val_loss));
+    let xs = train
+        .iter()
+        .chain(&val)
+        .map(|p| p.0)
+        .chain(success.iter().map(|p| p.epochs));
+    let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+    let (x0, x1) = if x0 > x1 {
+        (0.0, 1.0)
+    } else {
+        (x0, x1.max(x0 + 1.0))
+    };
+    let ys = train.iter().chain(&val).map(|p| p.1);
+    let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), y| (a.min(y), b.max(y)));
+    let (y0, y1) = if y0 > y1 {
+        (1e-3, 1.0)
+    } else {
+        (y0 / 1.5, y1 * 1.5)
+    };
+    let mut chart = ChartBuilder::on(&top)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        // Labels at the powers of 2: a loss curve spans a decade or two.
+        .build_cartesian_2d(x0..x1, (y0..y1).log_scale().base(2.0))
+        .context("plot")?;
+    chart
+        .configure_mesh()
+        .x_desc("epochs trained")
+        .y_desc("loss (log scale)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| {
+            if *v >= 0.01 {
+                format!("{v:.3}")
+            } else {
+                format!("{v:.2e}")
+            }
+        })
+        .draw()
+        .context("plot")?;
+    for (k, (label, points)) in [("training loss", &train), ("validation loss", &val)]
+        .into_iter()
+        .enumerate()
+    {
+        if points.is_empty() {
+            continue;
+        }
+        let colour = COLOURS[k];
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                colour.stroke_width(2),
+            ))
+            .context("plot")?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .context("plot")?;
+    if let Some(bottom) = bottom {
+        let mut chart = ChartBuilder::on(&bottom)
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, 0.0..100.0)
+            .context("plot")?;
+        chart
+            .configure_mesh()
+            .x_desc("epochs trained")
+            .y_desc("validation success, % (95 % CI)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()
+            .context("plot")?;
+        let colour = COLOURS[0];
+        chart
+            .draw_series(LineSeries::new(
+                success.iter().map(|p| (p.epochs, 100.0 * p.rate)),
+                colour.stroke_width(2),
+            ))
+            .context("plot")?;
+        chart
+            .draw_series(
+                success
+                    .iter()
+                    .map(|p| Circle::new((p.epochs, 100.0 * p.rate), 4, colour.filled())),
+            )
+            .context("plot")?;
+        chart
+            .draw_series(success.iter().map(|p| {
+                PathElement::new(
+                    vec![
+                        (p.epochs, 100.0 * p.interval.0),
+                        (p.epochs, 100.0 * p.interval.1),
+                    ],
+                    BLACK.stroke_width(1),
+                )
+            }))
+            .context("plot")?;
+    }
     root.present().context("plot")?;
     Ok(())
 }

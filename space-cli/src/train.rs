@@ -1,8 +1,11 @@
 //! `space train`: behaviour cloning from MCAP datasets (Δp or command
 //! targets, co-training several sources).
 
+use crate::eval::ROLLOUTS;
 use crate::flags;
 use crate::output::spinner;
+use crate::plot::SuccessPoint;
+use crate::selection::{Best, BestKeeper, ValidationInfo, Validator, SELECTION_RULE};
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -49,11 +52,26 @@ pub struct TrainArgs {
     /// end; any count).
     #[arg(long, default_value_t = 10)]
     checkpoint_every: usize,
+    #[arg(long, default_value_t = 0, help = flags::help(
+        "Closed-loop model selection: every this many epochs, and after the last, roll the \
+         weights out on the task's validation layouts (never an evaluation layout; robot, \
+         unit, controller and rate from the first source's metadata, executor as `space eval` \
+         chooses it), log the success rate beside the losses and keep the best checkpoint in \
+         OUT/model-best (highest success; ties: lower validation loss, then the later epoch). \
+         0 = off",
+        &VAL_EVERY))]
+    val_every: usize,
+    #[arg(long, default_value_t = 10, help = flags::help(
+        "Rollouts per validation (rollout i: validation layout i, seed i; on every core)",
+        &ROLLOUTS))]
+    val_rollouts: usize,
     /// Start from scratch even when OUT/model holds a resumable checkpoint
     /// of the same configuration.
     #[arg(long)]
     restart: bool,
-    /// Output folder: the checkpoint goes to OUT/model, results to OUT/results.json.
+    /// Output folder: the checkpoint goes to OUT/model (the best validated
+    /// one to OUT/model-best), results to OUT/results.json, the loss and
+    /// validation curves to OUT/curves.svg.
     #[arg(long, default_value = "out/train")]
     out: PathBuf,
     /// Print the results as JSON on stdout.
@@ -124,6 +142,12 @@ fn resumable(dir: &std::path::Path, config: &TrainConfig, restart: bool) -> Opti
 /// Valid numbers of training seeds per model (`reproduce --seeds`).
 pub(crate) const TRAINING_SEEDS: RangeSpec<usize> = RangeSpec::new(1, 100);
 
+/// Valid validation periods, epochs (`train --val-every`; 0 = off).
+pub(crate) const VAL_EVERY: RangeSpec<usize> = RangeSpec::new(0, 100_000);
+
+/// The loss and validation curves, inside `--out`.
+pub const CURVES_SVG: &str = "curves.svg";
+
 /// The [`TrainConfig`] fields the flags set.
 const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("obs_std_floor", "--obs-std-floor"),
@@ -147,15 +171,22 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     config
         .validate()
         .map_err(|e| flags::usage(e, TRAIN_FLAGS))?;
+    flags::check("--val-every", &VAL_EVERY, args.val_every)?;
+    flags::check("--val-rollouts", &ROLLOUTS, args.val_rollouts)?;
     let sources = args
         .sources
         .iter()
         .map(|s| parse_source(s))
         .collect::<Result<Vec<_>>>()?;
+    // Where validation rollouts run (parse_source refuses a source without episodes).
+    let first_meta = sources
+        .first()
+        .and_then(|s| s.episodes.first())
+        .map(|e| e.meta.clone());
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let model_dir = args.out.join("model");
-    let mut trainer = match resumable(&model_dir, &config, args.restart) {
+    let (mut trainer, resumed) = match resumable(&model_dir, &config, args.restart) {
         Some(()) => match Trainer::resume(&model_dir, sources.clone()) {
             Ok(t) => {
                 eprintln!(
@@ -164,7 +195,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                     t.epoch(),
                     args.epochs
                 );
-                t
+                (t, true)
             }
             Err(e) => {
                 eprintln!(
@@ -172,18 +203,38 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                     model_dir.display(),
                     space_core::ErrorChain(&e)
                 );
-                Trainer::new(config, sources)?
+                (Trainer::new(config, sources)?, false)
             }
         },
-        None => Trainer::new(config, sources)?,
+        None => (Trainer::new(config, sources)?, false),
+    };
+    let mut validator = match (args.val_every, &first_meta) {
+        (0, _) | (_, None) => None,
+        (every, Some(meta)) => Some(Validator::new(
+            meta,
+            trainer.policy(),
+            every,
+            args.val_rollouts,
+        )?),
+    };
+    let mut keeper = if resumed {
+        BestKeeper::resumed(&args.out, &trainer)?
+    } else {
+        BestKeeper::fresh(&args.out)?
     };
     let pb = spinner(args.epochs as u64, "training");
     pb.set_position(trainer.epoch() as u64);
-    let mut save_error = None;
     let every = args.checkpoint_every;
+    let save = |trainer: &Trainer| {
+        trainer
+            .save_checkpoint(&model_dir)
+            .context("cannot save the checkpoint")
+    };
+    let mut saved_at = None;
     while trainer.epoch() < args.epochs {
         let rec = trainer.train_epoch()?;
-        pb.set_position(rec.epoch as u64 + 1);
+        let done = trainer.epoch();
+        pb.set_position(done as u64);
         pb.set_message(format!(
             "training (loss {:.4}, val {})",
             rec.train_loss,
@@ -191,28 +242,68 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 .map(|v| format!("{v:.4}"))
                 .unwrap_or_else(|| "-".into())
         ));
-        if every > 0 && trainer.epoch() % every == 0 && trainer.epoch() < args.epochs {
-            if let Err(e) = trainer.save_checkpoint(&model_dir) {
-                save_error = Some(e);
-                break;
+        match &mut validator {
+            Some(v) if done % args.val_every == 0 || done == args.epochs => {
+                pb.set_message(format!("validating ({} rollouts)", args.val_rollouts));
+                let score = v.run(trainer.policy())?;
+                trainer.set_val_success(score)?;
+                // The checkpoint first: its history then names the best epoch.
+                save(&trainer)?;
+                saved_at = Some(done);
+                let is_best = keeper.offer(&trainer)?;
+                pb.suspend(|| {
+                    eprintln!(
+                        "epoch {done}: validation success {}/{} ({:.0} %, 95 % CI {:.0}–{:.0} %), validation loss {}{}",
+                        score.successes,
+                        score.trials,
+                        100.0 * score.rate,
+                        100.0 * score.ci_low,
+                        100.0 * score.ci_high,
+                        rec.val_loss
+                            .map(|v| format!("{v:.4}"))
+                            .unwrap_or_else(|| "-".into()),
+                        if is_best { ", the best so far" } else { "" }
+                    )
+                });
+            }
+            _ => {
+                if every > 0 && done % every == 0 && done < args.epochs {
+                    save(&trainer)?;
+                    saved_at = Some(done);
+                }
             }
         }
     }
-    if let Some(e) = save_error {
-        return Err(e).context("cannot save the checkpoint");
-    }
     let history = trainer.history().clone();
     pb.finish_and_clear();
-    trainer.save_checkpoint(&model_dir)?;
+    if saved_at != Some(trainer.epoch()) {
+        save(&trainer)?;
+    }
+    let plot = args.out.join(CURVES_SVG);
+    write_curves(&plot, &history)?;
+    let best = keeper.best().cloned();
     #[derive(Serialize)]
     struct Results<'a> {
         args: &'a TrainArgs,
+        config: &'a TrainConfig,
         model: PathBuf,
+        /// The best validated checkpoint (`None` without validation).
+        model_best: Option<PathBuf>,
+        best: Option<Best>,
+        selection_rule: &'static str,
+        validation: Option<&'a ValidationInfo>,
+        plot: &'static str,
         history: &'a space_policy::History,
     }
     let json = serde_json::to_string_pretty(&Results {
         args,
+        config: trainer.config(),
         model: model_dir.clone(),
+        model_best: best.as_ref().map(|_| keeper.dir().to_path_buf()),
+        best: best.clone(),
+        selection_rule: SELECTION_RULE,
+        validation: validator.as_ref().map(Validator::info),
+        plot: CURVES_SVG,
         history: &history,
     })?;
     let path = args.out.join("results.json");
@@ -230,6 +321,46 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 .unwrap_or_else(|| "n/a".into()),
             model_dir.display()
         );
+        if let Some(b) = &best {
+            println!(
+                "Best validated checkpoint: after {} epochs, success {}/{}, in {}",
+                b.epochs_trained,
+                b.val_success.successes,
+                b.val_success.trials,
+                keeper.dir().display()
+            );
+        }
+        println!("Curves in {}", plot.display());
     }
     Ok(())
+}
+
+/// The training and validation loss per epoch and, where measured, the
+/// validation success, as an SVG.
+fn write_curves(path: &std::path::Path, history: &space_policy::History) -> Result<()> {
+    let x = |e: &space_policy::EpochRecord| (e.epoch + 1) as f64;
+    let train: Vec<(f64, f64)> = history
+        .epochs
+        .iter()
+        .map(|e| (x(e), e.train_loss))
+        .collect();
+    let val: Vec<(f64, f64)> = history
+        .epochs
+        .iter()
+        .filter_map(|e| Some((x(e), e.val_loss?)))
+        .collect();
+    let success: Vec<SuccessPoint> = history
+        .epochs
+        .iter()
+        .filter_map(|e| {
+            let s = e.val_success?;
+            Some(SuccessPoint {
+                epochs: x(e),
+                rate: s.rate,
+                interval: (s.ci_low, s.ci_high),
+            })
+        })
+        .collect();
+    crate::plot::training_curves(path, "space train: loss per epoch", &train, &val, &success)
+        .with_context(|| format!("cannot write {}", path.display()))
 }

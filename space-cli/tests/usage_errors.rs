@@ -23,6 +23,8 @@ const CASES: &[(&str, &str)] = &[
     ("train --obs-std-floor -1", "--obs-std-floor"),
     ("train --obs-std-floor 0", "--obs-std-floor"),
     ("train --threads 0", "--threads"),
+    ("train --val-rollouts 0", "--val-rollouts"),
+    ("train --val-every -1", "-1"),
     // record
     ("record --perturb-rate 0.9", "--perturb-rate"),
     ("record --speed-spread 2", "--speed-spread"),
@@ -154,6 +156,8 @@ const SIZE_FLAGS: &[(&str, &str, Option<&str>)] = &[
     ("train", "--batch", Some("[1, 16384]")),
     ("train", "--steps-per-epoch", Some("[1, 100000]")),
     ("train", "--threads", Some("[1, 256]")),
+    ("train", "--val-every", Some("[0, 100000]")),
+    ("train", "--val-rollouts", Some("[1, 10000]")),
     ("eval", "--rollouts", Some("[1, 10000]")),
     ("eval", "--threads", Some("[1, 256]")),
     ("eval", "--calib-trajectories", Some("[1, 1000]")),
@@ -273,7 +277,10 @@ fn help_lists_the_values_of_every_enumerated_flag() {
                 "[1, 10000]",
             ],
         ),
-        ("train", &["[1, 16384]", "[1, 100000]", "[1, 256]"]),
+        (
+            "train",
+            &["[1, 16384]", "[1, 100000]", "[1, 256]", "[0, 100000]"],
+        ),
         ("demo", &["(0, 2]", "[1, 1000]"]),
         (
             "reproduce",

@@ -104,4 +104,4 @@ pub use mlp::{Activation, Mlp, MlpConfig};
 pub use norm::Normalizer;
 pub use optim::{OptimizerConfig, OptimizerKind};
 pub use policy::{GripperHead, MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
-pub use train::{EpochRecord, History, ModelConfig, StepStats, TrainConfig, Trainer};
+pub use train::{EpochRecord, History, ModelConfig, StepStats, TrainConfig, Trainer, ValSuccess};

@@ -227,6 +227,57 @@ fn resume_continues_bit_identically() {
     }
 }
 
+/// A closed-loop success recorded on an epoch survives a checkpoint and a
+/// resume; a trainer.json written before the field existed still resumes.
+#[test]
+fn validation_success_survives_a_resume_and_old_checkpoints_load() {
+    let eps = toy(6, 16, 8, SourceKind::Robot, 0);
+    let sources = || vec![Source::new("arm", eps.clone())];
+    let mut tr = Trainer::new(small_config(3, 2, 1), sources()).unwrap();
+    let score = space_policy::ValSuccess {
+        successes: 3,
+        trials: 4,
+        rate: 0.75,
+        ci_low: 0.3,
+        ci_high: 0.95,
+        seconds: 1.5,
+    };
+    // Nothing to attach it to before the first epoch; counts are checked.
+    assert!(tr.set_val_success(score).is_err());
+    tr.train_epoch().unwrap();
+    tr.train_epoch().unwrap();
+    let bad = space_policy::ValSuccess {
+        successes: 5,
+        ..score
+    };
+    assert!(tr.set_val_success(bad).is_err());
+    tr.set_val_success(score).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    tr.save_checkpoint(dir.path()).unwrap();
+    let mut resumed = Trainer::resume(dir.path(), sources()).unwrap();
+    let h = resumed.history().clone();
+    assert_eq!(h.epochs[0].val_success, None);
+    assert_eq!(h.epochs[1].val_success, Some(score));
+    let h = resumed.train().unwrap();
+    assert_eq!(h.epochs.len(), 3);
+    assert_eq!(h.epochs[2].val_success, None);
+    // Without the field (as written before it existed): loads, as None.
+    let json = dir.path().join(space_policy::checkpoint::TRAINER_JSON);
+    let text = std::fs::read_to_string(&json).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let epochs = v["history"]["epochs"].as_array_mut().unwrap();
+    assert!(epochs[1]
+        .as_object_mut()
+        .unwrap()
+        .remove("val_success")
+        .is_some());
+    assert!(epochs.iter().all(|e| e.get("val_success").is_none()));
+    std::fs::write(&json, serde_json::to_vec(&v).unwrap()).unwrap();
+    let old = Trainer::resume(dir.path(), sources()).unwrap();
+    assert_eq!(old.epoch(), 2);
+    assert!(old.history().epochs.iter().all(|e| e.val_success.is_none()));
+}
+
 #[test]
 fn corrupt_or_mismatched_checkpoints_are_reported_with_the_file() {
     let eps = toy(4, 12, 6, SourceKind::Robot, 0);

@@ -288,7 +288,7 @@ impl<const N: usize> Controller<N> for DroidController<N> {
 
     fn info(&self) -> ControllerInfo {
         info_of(
-            "droid_hybrid_joint_impedance",
+            ControllerKind::Droid.info_name(),
             [
                 ("kq", entries(&self.kq.value)),
                 ("kqd", entries(&self.kqd.value)),
@@ -443,7 +443,7 @@ impl<const N: usize> Controller<N> for OscController<N> {
 
     fn info(&self) -> ControllerInfo {
         info_of(
-            "osc",
+            ControllerKind::Osc.info_name(),
             [
                 ("kp", entries(&self.kp.value)),
                 ("kd", entries(&self.kd.value)),
@@ -622,7 +622,7 @@ impl<const N: usize> Controller<N> for Ur5Controller<N> {
 
     fn info(&self) -> ControllerInfo {
         info_of(
-            "ur5_qp_diffik_joint_pd",
+            ControllerKind::Ur5.info_name(),
             [
                 ("kp", entries(&self.kp.value)),
                 ("kd", entries(&self.kd.value)),
@@ -656,6 +656,22 @@ impl ControllerKind {
     /// The controller's name, e.g. `"osc"`.
     pub fn name(self) -> &'static str {
         Self::NAMES[self as usize]
+    }
+
+    /// The name its [`Controller::info`] reports (and datasets record as
+    /// `EpisodeMeta::controller.name`), e.g. `"droid_hybrid_joint_impedance"`.
+    pub fn info_name(self) -> &'static str {
+        match self {
+            Self::Droid => "droid_hybrid_joint_impedance",
+            Self::Osc => "osc",
+            Self::Ur5 => "ur5_qp_diffik_joint_pd",
+        }
+    }
+
+    /// The controller whose [`Controller::info`] name is `name`
+    /// ([`ControllerKind::info_name`]), if any.
+    pub fn from_info_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.info_name() == name)
     }
 
     /// Parse `droid`, `osc` or `ur5`.

@@ -437,6 +437,25 @@ mod tests {
     }
 
     #[test]
+    fn controllers_report_the_info_name_datasets_record() {
+        use crate::controller::Controller;
+        for c in ControllerKind::ALL {
+            let spec = ArmSpec {
+                controller: Some(c),
+                ..ArmSpec::default()
+            };
+            let name = if RobotKind::Fr3.supports(c) {
+                fr3(&spec).unwrap().controller().info().name
+            } else {
+                ur5(&spec).unwrap().controller().info().name
+            };
+            assert_eq!(name, c.info_name());
+            assert_eq!(ControllerKind::from_info_name(&name), Some(c));
+        }
+        assert_eq!(ControllerKind::from_info_name("droid"), None);
+    }
+
+    #[test]
     fn spec_ranges() {
         let ok = ArmSpec::default();
         ok.check().unwrap();

@@ -98,7 +98,11 @@ fn tracking(r: &Runner, gain_tuned: &EvalSetting) -> Result<Tracking> {
         &|| {},
     )?;
     let adapter_mm = mean(res.iter().map(|r| r.deltas_adapter.mean_pos_mm));
-    let (_, tuned, summary) = engine::prepare(gain_tuned)?;
+    let engine::Prepared {
+        arm: tuned,
+        calibration: summary,
+        ..
+    } = engine::prepare(gain_tuned)?;
     let chosen = summary.and_then(|s| s.chosen_gains).unwrap_or((1.0, 1.0));
     let tuned_mm = replay_raw(&tuned, &eps)?;
     let mut arm = AnyArm::new(RobotKind::Fr3, &spec)?;

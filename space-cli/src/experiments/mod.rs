@@ -42,7 +42,7 @@ pub use spec::{ClaimSpec, Condition, ExperimentSpec, PaperFigure};
 pub use table::TABLE;
 
 use crate::cache::{Cache, SourceSpec};
-use crate::engine::{EvalOutcome, EvalSetting};
+use crate::engine::{EvalOutcome, EvalSetting, LayoutSet};
 use crate::plot::{self, Bar};
 use crate::preset::Preset;
 use crate::results::{mean, Experiment, Pooled, Row};
@@ -269,6 +269,7 @@ impl Runner {
             trace: deploy.trace,
             adapter_file: None,
             faults: FaultPlan::default(),
+            layouts: LayoutSet::Evaluation,
         };
         s.arm.config.control_rate_hz = deploy.rate_hz;
         s.arm.kp_scale = deploy.kp_scale;

@@ -76,6 +76,32 @@ pub struct EpochRecord {
     pub val_loss_per_source: Vec<Option<f64>>,
     /// Wall time of the epoch, s (not deterministic; ignored by equality of weights).
     pub seconds: f64,
+    /// Closed-loop success of the weights at the end of this epoch, where
+    /// the caller measured it ([`Trainer::set_val_success`]; `space train
+    /// --val-every` rolls out on validation layouts); `None` elsewhere and
+    /// in histories written before the field existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_success: Option<ValSuccess>,
+}
+
+/// A closed-loop success rate measured by rollouts of one epoch's weights
+/// (the trainer runs no rollouts: the caller measures it and records it with
+/// [`Trainer::set_val_success`]). `space train` fills it from
+/// `space_sim`'s `SuccessRate` (Wilson 95 % interval).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValSuccess {
+    /// Successful rollouts.
+    pub successes: usize,
+    /// Rollouts.
+    pub trials: usize,
+    /// `successes / trials`.
+    pub rate: f64,
+    /// Lower end of the 95 % interval of the rate.
+    pub ci_low: f64,
+    /// Upper end of the 95 % interval of the rate.
+    pub ci_high: f64,
+    /// Wall time of the rollouts, s (not deterministic).
+    pub seconds: f64,
 }
 
 /// The per-epoch training history.
@@ -378,10 +404,34 @@ impl Trainer {
             val_loss,
             val_loss_per_source,
             seconds: start.elapsed().as_secs_f64(),
+            val_success: None,
         };
         self.epoch += 1;
         self.history.epochs.push(rec.clone());
         Ok(rec)
+    }
+
+    /// Record the closed-loop success of the current weights on the last
+    /// epoch's record (it is saved with the history in the next
+    /// checkpoint). Fails before the first epoch, or for a success count
+    /// above its trials.
+    pub fn set_val_success(&mut self, success: ValSuccess) -> Result<()> {
+        if success.successes > success.trials || !success.rate.is_finite() {
+            return Err(Error::invalid(
+                "val_success",
+                format!("{}/{}", success.successes, success.trials),
+                "needs successes <= trials and a finite rate",
+            ));
+        }
+        let Some(last) = self.history.epochs.last_mut() else {
+            return Err(Error::invalid(
+                "val_success",
+                format!("{}/{}", success.successes, success.trials),
+                "no epoch has been trained yet",
+            ));
+        };
+        last.val_success = Some(success);
+        Ok(())
     }
 
     /// Train the remaining epochs; returns the whole history.

@@ -37,6 +37,13 @@
 //! rollout's seed (±5 mm, ±0.05 rad, uniform) as the paper fixes object
 //! locations.
 //!
+//! Model selection during training (`space train --val-every`) rolls out
+//! on *validation* layouts ([`Task::validation_layout`]): drawn from the
+//! training ranges like a training layout, but on a generator stream no
+//! training or evaluation draw uses, and never within twice the evaluation
+//! jitter of an evaluation layout in every parameter, so no validation
+//! layout is (or is a jittered copy of) an evaluation layout.
+//!
 //! # Start
 //!
 //! Every embodiment starts an episode with its TCP at [`Layout::start`]:
@@ -281,6 +288,29 @@ pub(crate) fn pose_xyz_yaw(x: f64, y: f64, z: f64, yaw: f64) -> Pose {
 /// Largest speed of an object at rest, m/s.
 pub(crate) const REST_SPEED: f64 = 0.05;
 
+/// Half range of the evaluation layouts' jitter on the positions
+/// (`ox, oy, gx, gy`), m.
+pub const EVAL_JITTER_M: f64 = 0.005;
+/// Half range of the evaluation layouts' jitter on the yaws (`oyaw, gyaw`), rad.
+pub const EVAL_JITTER_RAD: f64 = 0.05;
+
+/// The evaluation jitter of layout parameter `k` (m or rad).
+fn eval_jitter(k: usize) -> f64 {
+    if k % 3 == 2 {
+        EVAL_JITTER_RAD
+    } else {
+        EVAL_JITTER_M
+    }
+}
+
+/// The ChaCha8 stream of the validation layouts' draws
+/// ([`Task::validation_layout`]); training layouts, training starts and the
+/// evaluation jitter use stream 0.
+pub const VALIDATION_STREAM: u64 = 0x7a11;
+
+/// Salt of the validation layouts' seeds.
+const VALIDATION_SALT: u64 = 0x7a11_da7e_0000_0001;
+
 /// A task: its scene, layouts, success predicate and time limit.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Task {
@@ -398,17 +428,62 @@ impl Task {
     }
 
     /// Evaluation layout `index` (modulo the number of layouts), jittered by
-    /// `seed` (±5 mm, ±0.05 rad).
+    /// `seed` (±[`EVAL_JITTER_M`] on positions, ±[`EVAL_JITTER_RAD`] on
+    /// yaws, uniform).
     pub fn eval_layout(&self, index: usize, seed: u64) -> Layout {
         let eval = self.eval_params();
         let i = index % eval.len();
         let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
         let mut p = eval[i];
         for (k, v) in p.iter_mut().enumerate() {
-            let j = if k % 3 == 2 { 0.05 } else { 0.005 };
+            let j = eval_jitter(k);
             *v += rng.random_range(-j..=j);
         }
         self.layout_from(p, Some(i), seed)
+    }
+
+    /// Whether the parameters `p` lie within twice the evaluation jitter of
+    /// some evaluation layout in every parameter (a jittered evaluation
+    /// layout always does: within once the jitter).
+    pub fn near_eval_layout(&self, p: &[f64; 6]) -> bool {
+        self.eval_params()
+            .iter()
+            .any(|e| (0..6).all(|k| (p[k] - e[k]).abs() <= 2.0 * eval_jitter(k)))
+    }
+
+    /// Validation layout `index` (any `usize`; a fixed layout per index),
+    /// for the rollout seed `seed` (its sensor noise; the layout itself
+    /// does not depend on it), for model selection while training.
+    ///
+    /// The parameters are drawn uniformly from [`Task::ranges`] and the
+    /// start uniformly from the start box ([`start::validation_start`]),
+    /// both on ChaCha8 stream [`VALIDATION_STREAM`] of a generator seeded
+    /// from `index`: every training layout ([`Task::random_layout`]),
+    /// training start and evaluation jitter is drawn on stream 0, so no
+    /// validation draw shares its generator with any of them, whatever the
+    /// seed `space record` used. A draw within twice the evaluation jitter
+    /// of an evaluation layout in every parameter
+    /// ([`Task::near_eval_layout`]) is rejected and drawn again, so a
+    /// validation layout is never an evaluation layout, jittered or not.
+    /// [`Layout::eval_index`] is `None`.
+    pub fn validation_layout(&self, index: usize, seed: u64) -> Layout {
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
+            (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ VALIDATION_SALT,
+        );
+        rng.set_stream(VALIDATION_STREAM);
+        let r = self.ranges();
+        // Terminates: every task's ranges are far wider than the rejected
+        // neighbourhoods (test `validation_layouts_are_never_evaluation_layouts`),
+        // so a draw is rejected with a probability far below 1 %.
+        let p = loop {
+            let p: [f64; 6] = std::array::from_fn(|k| rng.random_range(r[k][0]..=r[k][1]));
+            if !self.near_eval_layout(&p) {
+                break p;
+            }
+        };
+        let mut layout = self.layout_from(p, None, seed);
+        layout.start = start::validation_start(index);
+        layout
     }
 
     /// A random training layout drawn uniformly from [`Task::ranges`] by `seed`.
@@ -490,6 +565,54 @@ mod tests {
             assert_eq!(serde_json::to_value(k).unwrap(), *name);
         }
         assert!(TaskKind::from_str("juggle").is_err());
+    }
+
+    #[test]
+    fn validation_layouts_are_never_evaluation_layouts() {
+        for kind in TaskKind::ALL {
+            let task = Task::of(kind);
+            let r = task.ranges();
+            // The rejection test catches every jittered evaluation layout.
+            for i in 0..task.num_eval_layouts() {
+                assert!(task.near_eval_layout(&task.eval_params()[i]));
+                for seed in 0..50 {
+                    assert!(task.near_eval_layout(&task.eval_layout(i, seed).params));
+                }
+            }
+            let mut seen = Vec::new();
+            for index in 0..2000 {
+                let v = task.validation_layout(index, 7);
+                assert!(!task.near_eval_layout(&v.params), "{kind} {index}: {v:?}");
+                for (e, eval) in task.eval_params().iter().enumerate() {
+                    assert_ne!(&v.params, eval);
+                    assert_ne!(v.start, task.eval_layout(e, index as u64).start);
+                }
+                for (k, p) in v.params.iter().enumerate() {
+                    assert!((r[k][0]..=r[k][1]).contains(p), "{kind} {index}: {p}");
+                }
+                assert!(start::in_start_box(&v.start, 1e-12, 1e-9));
+                assert_eq!(v.eval_index, None);
+                // A fixed layout per index; the seed is the rollout's.
+                let again = task.validation_layout(index, 8);
+                assert_eq!((again.params, again.start), (v.params, v.start));
+                assert_eq!((v.seed, again.seed), (7, 8));
+                seen.push(v.params);
+            }
+            // Not the training layouts `space record` draws from its seeds.
+            for seed in 0..2000 {
+                let t = task.random_layout(seed);
+                assert!(!seen.contains(&t.params), "{kind}: seed {seed}");
+            }
+            seen.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            seen.dedup();
+            assert_eq!(seen.len(), 2000, "{kind}: validation layouts repeat");
+            // The rejected neighbourhoods are a small share of the ranges,
+            // so the rejection loop ends after a draw or two.
+            let near = (0..20_000)
+                .filter(|&s| task.near_eval_layout(&task.random_layout(s).params))
+                .count();
+            assert!(near < 200, "{kind}: {near} of 20000 uniform draws rejected");
+        }
     }
 
     #[test]

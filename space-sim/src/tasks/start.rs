@@ -66,6 +66,19 @@ pub fn eval_start(index: usize) -> Pose {
     ))
 }
 
+/// The fixed start of validation layout `index`
+/// ([`Task::validation_layout`](super::Task::validation_layout)): drawn
+/// from the box on ChaCha8 stream
+/// [`VALIDATION_STREAM`](super::VALIDATION_STREAM) (training and
+/// evaluation starts use stream 0).
+pub fn validation_start(index: usize) -> Pose {
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ START_SALT ^ 0x7a11,
+    );
+    rng.set_stream(super::VALIDATION_STREAM);
+    sample_start(&mut rng)
+}
+
 /// Whether `pose` lies in the start box (position within the extents plus
 /// `tol` m, tool down within `tol_rad` besides the yaw range).
 pub fn in_start_box(pose: &Pose, tol: f64, tol_rad: f64) -> bool {
@@ -94,6 +107,14 @@ mod tests {
             assert!(in_start_box(&eval_start(i), 1e-12, 1e-9));
         }
         assert_ne!(eval_start(0), eval_start(1));
+        for i in 0..200 {
+            let v = validation_start(i);
+            assert!(in_start_box(&v, 1e-12, 1e-9), "{v:?}");
+            assert_eq!(v, validation_start(i));
+            assert!((0..10).all(|e| v != eval_start(e)));
+            assert!((0..200).all(|s| v != training_start(s)));
+        }
+        assert_ne!(validation_start(0), validation_start(1));
         assert!(in_start_box(&nominal_start(), 0.0, 1e-9));
         let outside = Pose::new(Vector3::new(0.3, 0.0, 0.36), tool_down());
         assert!(!in_start_box(&outside, 1e-3, 1e-3));
