@@ -15,7 +15,13 @@
 //!   warm-up + cosine decay, gradient clipping and balanced per-batch
 //!   co-training over several sources (equal shares by default), with
 //!   per-source proprio masking. Same seed and thread count → bit-identical
-//!   weights.
+//!   weights. The motion loss is in physical units by default
+//!   ([`ActionScale::Physical`]: one scale for the linear channels, rotation
+//!   weighed at a 1 m lever arm), training inputs get Gaussian noise of 0.1
+//!   standard deviations ([`TrainConfig::obs_noise`]), and
+//!   [`Trainer::validation_unexplained_variance`] gives the held-out 1 − R²
+//!   in mm and mrad (the repository's `docs/learner.md` has the sweep that
+//!   chose these defaults and the success they reach).
 //! - [`MlpPolicy`]: the trained network with its normalisers and feature
 //!   layout; implements [`space_core::Policy`] for any `AsRef<[f32]>`
 //!   observation without allocating.

@@ -38,11 +38,16 @@
 //! data. The expert's speed can vary per episode ([`RecordConfig::speed_spread`]);
 //! starts always come from the shared start box ([`super::start`]).
 //!
-//! Both are off by default because, with today's learner, each lowers the
-//! success of the policies trained on the data (pnp-box, 50 demos, FR3 unit
-//! 1, Δp policy through the adapter, 3 training seeds × 30 rollouts: 88 %
-//! plain, 62 % with perturbations, 66 % with a ±30 % speed spread, 41 % with
-//! both; command policy 39 % plain, 23 % with both).
+//! Both are off by default because each lowers the success of the policies
+//! trained on the data. With the learner before the velocity observation
+//! (pnp-box, 50 demos, FR3 unit 1, Δp policy through the adapter, 3 training
+//! seeds × 30 rollouts): 88 % plain, 62 % with perturbations, 66 % with a
+//! ±30 % speed spread, 41 % with both; command policy 39 % plain, 23 % with
+//! both. With today's (seed 0, 30 rollouts): Δp 30/30 plain, 23/30 perturbed,
+//! 22/30 with both; command 27/30, 23/30, 15/30. The cause is the expert: its
+//! command follows a hidden hand position and integral term (see
+//! [`super::expert`]), so the recovery after a push is not a function of what
+//! a policy observes (the repository's `docs/learner.md`).
 
 //!
 //! [`replay_commands`] and [`replay_deltas`] replay a recorded episode on
