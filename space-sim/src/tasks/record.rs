@@ -39,7 +39,7 @@
 //! starts always come from the shared start box ([`super::start`]).
 //!
 //! Both are off by default because each lowers the success of the policies
-//! trained on the data. With the learner before the last-delta observation
+//! trained on the data. With the learner before the velocity observation
 //! (pnp-box, 50 demos, FR3 unit 1, Δp policy through the adapter, 3 training
 //! seeds × 30 rollouts): 88 % plain, 62 % with perturbations, 66 % with a
 //! ±30 % speed spread, 41 % with both; command policy 39 % plain, 23 % with
