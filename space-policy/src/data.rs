@@ -26,7 +26,8 @@ use space_core::relabel::{actions_from_commands, actions_from_poses, chunk_at};
 use space_core::{Action, ActionTarget, CartesianDelta, RotationConvention, Vec6};
 
 use crate::features::{
-    fixed_alias, DropReason, DroppedFeature, FeatureSpec, InputLayout, CONSTANT_STD, TASK_OBS_START,
+    fixed_alias, motion_channel, DropReason, DroppedFeature, FeatureSpec, InputLayout,
+    CONSTANT_STD, TASK_OBS_START,
 };
 use crate::norm::{Moments, Normalizer};
 use crate::policy::GripperHead;
@@ -370,10 +371,11 @@ pub(crate) fn fit_normalizers(
         .map(|(p, _)| p)
         .collect();
     let full = om.finish(obs_floor);
-    let obs_norm = Normalizer {
+    let mut obs_norm = Normalizer {
         mean: indices.iter().map(|&i| full.mean[i]).collect(),
         std: indices.iter().map(|&i| full.std[i]).collect(),
     };
+    scale_motion_inputs(&mut obs_norm, &indices, spec, &om, act_floor, scale);
     let mut act_norm = am.finish(act_floor);
     if let ActionScale::Physical { lever_arm } = scale {
         let sigma = (act_norm.std[..3]
@@ -398,10 +400,138 @@ pub(crate) fn fit_normalizers(
     Ok((layout, obs_norm, act_norm))
 }
 
+/// Scale the kept motion inputs ([`motion_channel`]: the last tick's
+/// achieved delta, in the Δp's units) like the motion outputs rather than
+/// one by one: with [`ActionScale::Physical`] the linear ones share the RMS
+/// of their standard deviations σ and the angular ones get σ / lever arm;
+/// with [`ActionScale::PerChannel`] each keeps its own. Either way the floor
+/// is the action floor, not the observation floor (a per-tick motion is
+/// millimetres, far below the observation floor).
+fn scale_motion_inputs(
+    norm: &mut Normalizer,
+    indices: &[usize],
+    spec: &FeatureSpec,
+    om: &Moments,
+    act_floor: f64,
+    scale: ActionScale,
+) {
+    let channel = |i: usize| {
+        i.checked_sub(TASK_OBS_START)
+            .and_then(|k| spec.task_obs_names.get(k))
+            .and_then(|n| motion_channel(n))
+    };
+    let kept: Vec<(usize, usize, f64)> = indices
+        .iter()
+        .enumerate()
+        .filter_map(|(p, &i)| Some((p, channel(i)?, om.stats(i)?.1)))
+        .collect();
+    match scale {
+        ActionScale::PerChannel => {
+            for &(p, _, sd) in &kept {
+                norm.std[p] = sd.max(act_floor) as f32;
+            }
+        }
+        ActionScale::Physical { lever_arm } => {
+            let rms = |lin: bool| {
+                let v: Vec<f64> = kept
+                    .iter()
+                    .filter(|(_, c, _)| (*c < 3) == lin)
+                    .map(|(_, _, sd)| sd * sd)
+                    .collect();
+                (!v.is_empty()).then(|| (v.iter().sum::<f64>() / v.len() as f64).sqrt())
+            };
+            // σ from the linear entries; from the angular ones at the lever
+            // arm if every linear entry was left out
+            let Some(sigma) = rms(true).or_else(|| rms(false).map(|a| a * lever_arm)) else {
+                return;
+            };
+            let sigma = sigma.max(act_floor);
+            for &(p, c, _) in &kept {
+                norm.std[p] = if c < 3 { sigma } else { sigma / lever_arm } as f32;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::toy::{reach_episodes, ToyConfig};
+
+    /// The last-delta inputs are scaled like the motion outputs: one RMS
+    /// scale for the kept linear entries, that over the lever arm for the
+    /// angular ones (however small their own spread), the action floor and
+    /// not the observation floor; other features keep their own std.
+    #[test]
+    fn last_delta_inputs_are_scaled_like_the_motion_outputs() {
+        let names = [
+            "object.pos.x",
+            "tcp.delta.lin.x",
+            "tcp.delta.lin.y",
+            "tcp.delta.lin.z",
+            "tcp.delta.ang.x",
+            "tcp.delta.ang.y",
+            "tcp.delta.ang.z",
+        ];
+        let spec = FeatureSpec::new(names.iter().map(|n| n.to_string()).collect());
+        // ±s gives a population std of exactly s (mean 0)
+        let sd = [0.2, 3e-3, 4e-3, 0.0, 1e-7, 2e-4, 9e-3];
+        let mut om = Moments::new(spec.dim());
+        for sign in [1.0, -1.0] {
+            for (k, s) in sd.iter().enumerate() {
+                om.push(TASK_OBS_START + k, sign * s);
+            }
+        }
+        // tcp.delta.lin.z is constant, so it is not a kept input
+        let indices: Vec<usize> = [0, 1, 2, 4, 5, 6]
+            .into_iter()
+            .map(|k| TASK_OBS_START + k)
+            .collect();
+        let fresh = || Normalizer {
+            mean: vec![0.0; indices.len()],
+            std: vec![0.05; indices.len()],
+        };
+        let mut phys = fresh();
+        let lever_arm = 0.5;
+        scale_motion_inputs(
+            &mut phys,
+            &indices,
+            &spec,
+            &om,
+            1e-5,
+            ActionScale::Physical { lever_arm },
+        );
+        let sigma = ((3e-3f64.powi(2) + 4e-3f64.powi(2)) / 2.0).sqrt();
+        let l = sigma / lever_arm;
+        let want = [0.05, sigma, sigma, l, l, l];
+        for (p, w) in want.iter().enumerate() {
+            assert!(
+                (phys.std[p] as f64 - w).abs() < 1e-7 * w,
+                "{p}: {}",
+                phys.std[p]
+            );
+        }
+        let mut per = fresh();
+        scale_motion_inputs(
+            &mut per,
+            &indices,
+            &spec,
+            &om,
+            1e-5,
+            ActionScale::PerChannel,
+        );
+        let want = [0.05, 3e-3, 4e-3, 1e-5, 2e-4, 9e-3];
+        for (p, w) in want.iter().enumerate() {
+            assert!(
+                (per.std[p] as f64 - w).abs() < 1e-7 * w,
+                "{p}: {}",
+                per.std[p]
+            );
+        }
+        assert_eq!(motion_channel("tcp.delta.ang.z"), Some(5));
+        assert_eq!(motion_channel("tcp.delta.lin.w"), None);
+        assert_eq!(motion_channel("tcp.vel.lin.x"), None);
+    }
 
     #[test]
     fn perturbed_steps_are_masked_out_of_every_chunk_for_both_targets() {

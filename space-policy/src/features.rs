@@ -33,7 +33,12 @@
 //!   one-hot task id of a single-task dataset) is left out;
 //! - proprio masking zeroes every network input that carries the absolute TCP
 //!   pose ([`FeatureSpec::absolute_tcp`]: features 0–8 and any task
-//!   observation named as a TCP pose), so no copy leaks it.
+//!   observation named as a TCP pose), so no copy leaks it;
+//! - the last tick's achieved motion (task observations `tcp.delta.*`,
+//!   [`motion_channel`]) is scaled like the motion outputs: one scale for
+//!   its three linear entries, that scale over the lever arm for the
+//!   angular ones, so the ≈ 1 mrad wrist wobble in roll and pitch stays as
+//!   small to the network as it is to the arm.
 //!
 //! Checkpoints written before the input layout existed read every feature and
 //! mask [`PROPRIO_RANGE`] ([`InputLayout::all`]).
@@ -101,6 +106,26 @@ pub fn fixed_alias(task_obs_name: &str) -> Option<usize> {
     }
     match n {
         "gripper.width" | "gripper_width" => Some(GRIPPER_WIDTH_INDEX),
+        _ => None,
+    }
+}
+
+/// Task-observation names that carry a motion per control tick in the
+/// Δp's own units (the simulator's last delta, `tcp.delta.lin.{x,y,z}` in m
+/// and `tcp.delta.ang.{x,y,z}` in rad): the motion channel they carry
+/// (0–2 linear, 3–5 angular), or `None`. The trainer scales these inputs
+/// like the motion outputs (see [`crate::ActionScale`]) instead of one by one.
+pub fn motion_channel(task_obs_name: &str) -> Option<usize> {
+    let n = task_obs_name;
+    let (offset, axis) = if let Some(a) = n.strip_prefix("tcp.delta.lin.") {
+        (0, a)
+    } else {
+        (3, n.strip_prefix("tcp.delta.ang.")?)
+    };
+    match axis {
+        "x" => Some(offset),
+        "y" => Some(offset + 1),
+        "z" => Some(offset + 2),
         _ => None,
     }
 }

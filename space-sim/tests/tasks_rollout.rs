@@ -92,50 +92,68 @@ fn a_faulty_policy_ends_the_rollout_with_a_reason_and_an_idle_one_times_out() {
     assert!(o.bias_trace.is_empty(), "no adapter, no bias trace");
 }
 
-/// The observation's velocity is the measured TCP motion of the last tick
-/// times the control rate, in the base frame: zero right after a reset,
-/// then equal (to rounding) to the difference of two measured poses.
+/// The observation's last delta is the measured TCP motion of the last
+/// tick, per tick (not per second), in the base frame: zero right after a
+/// reset, then equal to the difference of two measured poses, at any rate.
 #[test]
-fn the_observed_velocity_is_the_last_ticks_measured_motion() {
+fn the_observed_last_delta_is_the_last_ticks_measured_motion() {
     use space_core::Arm;
     use space_sim::tasks::TaskObs;
     let task = Task::of(TaskKind::PnpBox);
-    let mut env = TaskEnv::fr3(task, &ArmSpec::default()).unwrap();
-    env.reset_eval(3, 11).unwrap();
-    assert!(env.obs().tcp_vel.norm() < 1e-12, "{}", env.obs().tcp_vel);
-    let rate = env.control_rate_hz();
-    let mut before = env.obs().tcp;
-    for k in 0..6 {
-        let cmd = Vec6::new(0.004, -0.002, 0.003, 0.0, 0.0, 0.01);
-        env.step(&cmd, 0.0).unwrap();
-        let obs = env.obs();
-        let lin = (obs.tcp.position - before.position) * rate;
-        for i in 0..3 {
-            assert!((obs.tcp_vel[i] - lin[i]).abs() < 1e-12, "tick {k} axis {i}");
+    for rate_hz in [15.0, 30.0] {
+        let mut spec = ArmSpec::default();
+        spec.config.control_rate_hz = rate_hz;
+        let mut env = TaskEnv::fr3(task.clone(), &spec).unwrap();
+        assert_eq!(env.control_rate_hz(), rate_hz);
+        env.reset_eval(3, 11).unwrap();
+        assert!(
+            env.obs().tcp_delta.norm() < 1e-12,
+            "{}",
+            env.obs().tcp_delta
+        );
+        let mut before = env.obs().tcp;
+        for k in 0..6 {
+            let cmd = Vec6::new(0.004, -0.002, 0.003, 0.0, 0.0, 0.01);
+            env.step(&cmd, 0.0).unwrap();
+            let obs = env.obs();
+            let lin = obs.tcp.position - before.position;
+            for i in 0..3 {
+                assert_eq!(
+                    obs.tcp_delta[i].to_bits(),
+                    lin[i].to_bits(),
+                    "tick {k} axis {i}"
+                );
+            }
+            let ang = (obs.tcp.rotation * before.rotation.inverse()).scaled_axis();
+            for i in 0..3 {
+                assert!(
+                    (obs.tcp_delta[3 + i] - ang[i]).abs() < 1e-12,
+                    "tick {k} axis {i}"
+                );
+            }
+            if k > 2 {
+                // the arm is moving the commanded way (x forward, y back, z up),
+                // millimetres per tick
+                assert!(obs.tcp_delta[0] > 0.0 && obs.tcp_delta[1] < 0.0 && obs.tcp_delta[2] > 0.0);
+                assert!(
+                    obs.tcp_delta.fixed_rows::<3>(0).norm() < 0.01,
+                    "{}",
+                    obs.tcp_delta
+                );
+            }
+            // the flat layout carries it under its names
+            let flat = obs.to_vec();
+            let ix = TaskObs::NAMES
+                .iter()
+                .position(|n| *n == "tcp.delta.lin.x")
+                .unwrap();
+            assert_eq!(flat[ix].to_bits(), obs.tcp_delta[0].to_bits());
+            let back = TaskObs::from_slice(&flat).unwrap();
+            assert_eq!(back.tcp_delta, obs.tcp_delta);
+            before = obs.tcp;
         }
-        let ang = (obs.tcp.rotation * before.rotation.inverse()).scaled_axis() * rate;
-        for i in 0..3 {
-            assert!(
-                (obs.tcp_vel[3 + i] - ang[i]).abs() < 1e-9,
-                "tick {k} axis {i}"
-            );
-        }
-        if k > 2 {
-            // the arm is moving the commanded way (x forward, y back, z up)
-            assert!(obs.tcp_vel[0] > 0.0 && obs.tcp_vel[1] < 0.0 && obs.tcp_vel[2] > 0.0);
-        }
-        // the flat layout carries it under its names
-        let flat = obs.to_vec();
-        let ix = TaskObs::NAMES
-            .iter()
-            .position(|n| *n == "tcp.vel.lin.x")
-            .unwrap();
-        assert_eq!(flat[ix].to_bits(), obs.tcp_vel[0].to_bits());
-        let back = TaskObs::from_slice(&flat).unwrap();
-        assert_eq!(back.tcp_vel, obs.tcp_vel);
-        before = obs.tcp;
+        // an older recording without the last-delta entries reads as zero
+        let old = &env.obs().to_vec()[..TaskObs::DIM_WITHOUT_DELTA];
+        assert_eq!(TaskObs::from_slice(old).unwrap().tcp_delta, Vec6::zeros());
     }
-    // an older recording without the velocity entries reads as zero velocity
-    let old = &env.obs().to_vec()[..TaskObs::DIM_WITHOUT_VELOCITY];
-    assert_eq!(TaskObs::from_slice(old).unwrap().tcp_vel, Vec6::zeros());
 }

@@ -228,7 +228,7 @@ pub struct TaskEnv<E> {
     layout: Layout,
     ticks: u64,
     success_tick: Option<u64>,
-    /// The measured TCP pose one tick ago (the velocity observation's
+    /// The measured TCP pose one tick ago (the last-delta observation's
     /// reference; the reset pose at the first tick).
     prev_tcp: Pose,
 }
@@ -350,11 +350,7 @@ impl<E: Embodiment> TaskEnv<E> {
             gripper_width: self.emb.finger_width(),
             object: scene.object_pose(0).unwrap_or_else(Pose::identity),
             goal: self.goal(),
-            tcp_vel: TaskObs::velocity(
-                &self.prev_tcp,
-                &self.emb.tcp_to_base(),
-                self.emb.control_rate_hz(),
-            ),
+            tcp_delta: TaskObs::delta(&self.prev_tcp, &self.emb.tcp_to_base()),
         }
     }
 }

@@ -27,14 +27,16 @@ use crate::{Error, Result};
 /// | 37–39 | `goal.rel.pos.{x,y,z}` | goal − TCP position, base axes, m |
 /// | 40–45 | `goal.rel.rot6d.{0..5}` | goal rotation in the TCP frame, 6-D |
 /// | 46–51 | `task.{pnp-box,…,pnp-bowl}` | one-hot task id ([`TaskKind::id`]) |
-/// | 52–54 | `tcp.vel.lin.{x,y,z}` | TCP velocity over the last control tick, base frame, m/s: (measured position now − measured position one tick ago) × control rate |
-/// | 55–57 | `tcp.vel.ang.{x,y,z}` | TCP angular velocity over the last tick, base frame, rad/s: rotation vector of `R_now R_prevᵀ` × control rate |
+/// | 52–54 | `tcp.delta.lin.{x,y,z}` | TCP motion over the last control tick, base frame, m: measured position now − measured position one tick ago |
+/// | 55–57 | `tcp.delta.ang.{x,y,z}` | TCP rotation over the last tick, base frame, rad: rotation vector of `R_now R_prevᵀ` |
 ///
-/// The velocity is what the arm achieved, not what it was commanded: the
+/// The last delta is what the arm achieved, not what it was commanded: the
 /// hand-held source has it as well, and it is zero at the first tick of a
 /// rollout. It tells a state-based policy where the hand is going (the
 /// controller's lag that a pose alone does not show) and is not absolute
-/// pose, so proprio masking leaves it.
+/// pose, so proprio masking leaves it. It is per tick, not per second, like
+/// the Δp a policy predicts: a policy run at another control rate reads the
+/// same deltas it acts in.
 ///
 /// The relative positions are offsets in base axes (what a base-frame Δp
 /// policy acts along); the relative rotations are in the TCP frame.
@@ -55,10 +57,10 @@ pub struct TaskObs {
     pub object: Pose,
     /// The goal pose, base frame.
     pub goal: Pose,
-    /// Measured TCP velocity over the last control tick, base frame: linear
-    /// m/s (`lin`, entries 0–2) then angular rad/s (`ang`, entries 3–5,
+    /// Measured TCP motion over the last control tick, base frame: linear
+    /// m (`lin`, entries 0–2) then angular rad (`ang`, entries 3–5,
     /// rotation vector); zero at a rollout's first tick.
-    pub tcp_vel: space_core::Vec6,
+    pub tcp_delta: space_core::Vec6,
 }
 
 macro_rules! names {
@@ -126,20 +128,20 @@ impl TaskObs {
         "task.marker-to-cup",
         "task.marker-from-cup",
         "task.pnp-bowl",
-        "tcp.vel.lin.x",
-        "tcp.vel.lin.y",
-        "tcp.vel.lin.z",
-        "tcp.vel.ang.x",
-        "tcp.vel.ang.y",
-        "tcp.vel.ang.z",
+        "tcp.delta.lin.x",
+        "tcp.delta.lin.y",
+        "tcp.delta.lin.z",
+        "tcp.delta.ang.x",
+        "tcp.delta.ang.y",
+        "tcp.delta.ang.z",
     ];
 
-    /// Entries of the layout before the velocity was appended (recordings
+    /// Entries of the layout before the last delta was appended (recordings
     /// made before 2026-12-17 have only these).
-    pub const DIM_WITHOUT_VELOCITY: usize = 52;
+    pub const DIM_WITHOUT_DELTA: usize = 52;
 
-    /// Index of the first velocity entry (`tcp.vel.lin.x`).
-    pub const VELOCITY: std::ops::Range<usize> = 52..58;
+    /// The last-delta entries (`tcp.delta.lin.x` … `tcp.delta.ang.z`).
+    pub const DELTA: std::ops::Range<usize> = 52..58;
 
     /// The names as owned strings (for [`EpisodeMeta::task_obs_names`](space_core::dataset::EpisodeMeta::task_obs_names)).
     pub fn names() -> Vec<String> {
@@ -166,14 +168,14 @@ impl TaskObs {
         for (i, v) in out[46..52].iter_mut().enumerate() {
             *v = if i == self.task.id() { 1.0 } else { 0.0 };
         }
-        out[Self::VELOCITY].copy_from_slice(self.tcp_vel.as_slice());
+        out[Self::DELTA].copy_from_slice(self.tcp_delta.as_slice());
     }
 
-    /// The velocity entries from two measured TCP poses one control tick
-    /// apart (`rate_hz` ticks per second): see [`TaskObs::tcp_vel`].
-    pub fn velocity(prev_to_base: &Pose, now_to_base: &Pose, rate_hz: f64) -> space_core::Vec6 {
-        let lin = (now_to_base.position - prev_to_base.position) * rate_hz;
-        let ang = (now_to_base.rotation * prev_to_base.rotation.inverse()).scaled_axis() * rate_hz;
+    /// The last-delta entries from two measured TCP poses one control tick
+    /// apart: see [`TaskObs::tcp_delta`].
+    pub fn delta(prev_to_base: &Pose, now_to_base: &Pose) -> space_core::Vec6 {
+        let lin = now_to_base.position - prev_to_base.position;
+        let ang = (now_to_base.rotation * prev_to_base.rotation.inverse()).scaled_axis();
         space_core::Vec6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
     }
 
@@ -186,19 +188,19 @@ impl TaskObs {
 
     /// The observation from its flat layout (the inverse of
     /// [`TaskObs::write`]; the relative entries are not read). A layout of
-    /// [`TaskObs::DIM_WITHOUT_VELOCITY`] entries (an older recording) reads
-    /// as zero velocity.
+    /// [`TaskObs::DIM_WITHOUT_DELTA`] entries (an older recording) reads
+    /// as a zero last delta.
     pub fn from_slice(v: &[f64]) -> Result<Self> {
-        if (v.len() != Self::DIM && v.len() != Self::DIM_WITHOUT_VELOCITY)
+        if (v.len() != Self::DIM && v.len() != Self::DIM_WITHOUT_DELTA)
             || !v.iter().all(|x| x.is_finite())
         {
             return Err(Error::InvalidParameter {
                 name: "task_obs",
                 value: format!("{} entries", v.len()),
                 reason: format!(
-                    "needs {} finite entries ({} in recordings without velocity)",
+                    "needs {} finite entries ({} in recordings without the last delta)",
                     Self::DIM,
-                    Self::DIM_WITHOUT_VELOCITY
+                    Self::DIM_WITHOUT_DELTA
                 ),
             });
         }
@@ -219,7 +221,7 @@ impl TaskObs {
             gripper_width: v[9],
             object: pose(10),
             goal: pose(28),
-            tcp_vel: match v.get(Self::VELOCITY) {
+            tcp_delta: match v.get(Self::DELTA) {
                 Some(w) => space_core::Vec6::from_column_slice(w),
                 None => space_core::Vec6::zeros(),
             },
