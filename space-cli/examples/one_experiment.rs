@@ -21,14 +21,13 @@ fn main() -> anyhow::Result<()> {
         );
     }
     for c in &e.claims {
-        let verdict = if c.reproduced {
-            "reproduced"
-        } else {
-            "not reproduced"
-        };
         println!(
-            "  {}: {verdict} ({}; rule: {})",
-            c.claim, c.measured, c.rule
+            "  {}: {} ({}; {}; rule: {})",
+            c.claim,
+            c.verdict,
+            c.measured,
+            c.show_intervals(),
+            c.rule
         );
     }
     let results = ReproduceResults {

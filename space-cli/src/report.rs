@@ -1,15 +1,16 @@
 //! `report.md` from the results of `reproduce` ([`crate::results`] only).
 
-use crate::results::ReproduceResults;
+use crate::experiments::verdict::{Verdict, RULE};
+use crate::results::{show_tally, ReproduceResults};
 use std::fmt::Write;
 
-/// The report: a summary of the verdicts, then one section per experiment
-/// with its protocol, its table (paper beside simulation), its claims with
-/// the rule each verdict follows, and its plots.
+/// The report: a summary of the verdicts and the one rule they follow,
+/// then one section per experiment with its protocol, its table (paper
+/// beside simulation), its claims with their intervals and verdicts, and
+/// its plots.
 pub fn markdown(r: &ReproduceResults) -> String {
     let mut s = String::new();
-    let claims: Vec<_> = r.experiments.iter().flat_map(|e| &e.claims).collect();
-    let ok = claims.iter().filter(|c| c.reproduced).count();
+    let tally = show_tally(r.claims());
     let _ = writeln!(s, "# SPACE in simulation: reproduction report\n");
     let _ = writeln!(
         s,
@@ -33,27 +34,30 @@ pub fn markdown(r: &ReproduceResults) -> String {
     );
     let _ = writeln!(
         s,
-        "**{ok} of {} claims reproduced.** Success rates are pooled over training seeds with \
+        "**Claims: {tally}.** Success rates are pooled over training seeds with \
          Wilson 95 % intervals in brackets; every method in a row meets the same evaluation \
          layouts and rollout seeds. The physics, controllers and training settings are fixed \
-         once for all experiments; a claim that does not reproduce is reported as such.\n",
-        claims.len()
+         once for all experiments; a claim that does not reproduce is reported as such.\n"
     );
-    let _ = writeln!(s, "| experiment | claim | rule | measured | verdict |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "{RULE}\n");
+    let _ = writeln!(
+        s,
+        "| experiment | claim | rule | measured | 95 % interval | verdict |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
     for e in &r.experiments {
         for c in &e.claims {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} |",
                 e.id,
                 c.claim,
                 c.rule,
                 c.measured,
-                if c.reproduced {
-                    "reproduced"
-                } else {
-                    "**not reproduced**"
+                c.show_intervals(),
+                match c.verdict {
+                    Verdict::Reproduced => "reproduced".to_string(),
+                    v => format!("**{v}**"),
                 }
             );
         }
@@ -70,14 +74,11 @@ pub fn markdown(r: &ReproduceResults) -> String {
         for c in &e.claims {
             let _ = writeln!(
                 s,
-                "- {}: **{}** — {} (rule: {}).",
+                "- {}: **{}** — {}; {} (rule: {}).",
                 c.claim,
-                if c.reproduced {
-                    "reproduced"
-                } else {
-                    "not reproduced"
-                },
+                c.verdict,
                 c.measured,
+                c.show_intervals(),
                 c.rule
             );
         }

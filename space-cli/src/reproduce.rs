@@ -165,12 +165,10 @@ pub(crate) fn finish(out: &Path, results: &ReproduceResults, json: bool) -> Resu
     if json {
         println!("{}", serde_json::to_string_pretty(results)?);
     } else {
-        let claims: Vec<_> = results.claims().collect();
-        let ok = claims.iter().filter(|c| c.reproduced).count();
         println!(
-            "{} experiments, {ok} of {} claims reproduced, {:.0} s. Wrote {}/report.md",
+            "{} experiments, claims: {}, {:.0} s. Wrote {}/report.md",
             results.experiments.len(),
-            claims.len(),
+            crate::results::show_tally(results.claims()),
             results.wall_s,
             out.display()
         );

@@ -4,6 +4,7 @@
 //! `report.md` is rendered from these alone ([`crate::report`]).
 
 use crate::engine::{EvalOutcome, Shard};
+use crate::experiments::verdict::{Comparison, Verdict};
 use crate::preset::Preset;
 use serde::{Deserialize, Serialize};
 use space_sim::tasks::rollout::SuccessRate;
@@ -20,17 +21,58 @@ pub struct Row {
     pub sim: String,
 }
 
-/// One claim of the paper and its verdict in simulation.
+/// One claim of the paper and its verdict in simulation, under the one
+/// rule of [`crate::experiments::verdict`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Claim {
     /// The claim, in words.
     pub claim: String,
-    /// The rule the verdict follows.
+    /// The rule the verdict follows, with this claim's numbers.
     pub rule: String,
     /// What the simulation measured, in the rule's terms.
     pub measured: String,
-    /// Whether the rule holds.
+    /// Whether it reproduced: `verdict` is `reproduced` (false for both
+    /// "not reproduced" and "undecided at this size").
     pub reproduced: bool,
+    /// The verdict: reproduced, not reproduced, or undecided at this size
+    /// (files written before it existed read as undecided).
+    #[serde(default)]
+    pub verdict: Verdict,
+    /// Its comparisons, each with its 95 % interval and verdict.
+    #[serde(default)]
+    pub intervals: Vec<Comparison>,
+}
+
+impl Claim {
+    /// Every comparison's interval, `; `-separated (`-` for none).
+    pub fn show_intervals(&self) -> String {
+        if self.intervals.is_empty() {
+            return "-".into();
+        }
+        self.intervals
+            .iter()
+            .map(Comparison::show)
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// The verdict counts of `claims`: `(reproduced, undecided, all)`.
+pub fn tally<'a>(claims: impl IntoIterator<Item = &'a Claim>) -> (usize, usize, usize) {
+    claims.into_iter().fold((0, 0, 0), |(ok, open, n), c| {
+        (
+            ok + usize::from(c.verdict == Verdict::Reproduced),
+            open + usize::from(c.verdict == Verdict::Undecided),
+            n + 1,
+        )
+    })
+}
+
+/// `N of M reproduced, K undecided at this size`, as the report and the
+/// summary print it.
+pub fn show_tally<'a>(claims: impl IntoIterator<Item = &'a Claim>) -> String {
+    let (ok, open, n) = tally(claims);
+    format!("{ok} of {n} reproduced, {open} undecided at this size")
 }
 
 /// One experiment's results.

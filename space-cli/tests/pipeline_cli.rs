@@ -335,7 +335,20 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
         }
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(report.contains("| experiment | claim | rule | measured | verdict |"));
+    assert!(report.contains("| experiment | claim | rule | measured | 95 % interval | verdict |"));
+    assert!(report.contains("Every claim is judged by one rule."));
+    assert!(report.contains(" reproduced, ") && report.contains(" undecided at this size.**"));
+    for e in r["experiments"].as_array().unwrap() {
+        for c in e["claims"].as_array().unwrap() {
+            let v = c["verdict"].as_str().unwrap();
+            assert!(
+                ["reproduced", "not reproduced", "undecided"].contains(&v),
+                "{v}"
+            );
+            assert_eq!(c["reproduced"], v == "reproduced");
+            assert!(!c["intervals"].as_array().unwrap().is_empty());
+        }
+    }
     assert!(report.contains("Payload 90 g → 530 g"));
     // Everything is cached: a rerun only re-renders, and gives the same numbers.
     let t1 = std::time::Instant::now();

@@ -2,8 +2,9 @@
 //! threads) gives exactly the numbers, claims and table rows of
 //! `golden/reproduce-smoke.json` (made before the library refactor and
 //! regenerated deliberately when issue 13 changed the simulator's physics
-//! and when issue 14 changed the learner (gripper head, input features);
-//! its `made_with` says so). Training runs `gemm` with runtime SIMD dispatch, so trained
+//! and when issue 14 changed the learner (gripper head, input features),
+//! and when issue 15 gave every claim its verdict and 95 % intervals under
+//! one rule; its `made_with` says so). Training runs `gemm` with runtime SIMD dispatch, so trained
 //! policies may differ on a CPU with other SIMD features: there only the
 //! experiments that train nothing are compared (and the test says so).
 

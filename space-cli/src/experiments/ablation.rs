@@ -49,22 +49,41 @@ pub(super) fn alternatives(r: &Runner, spec: &ExperimentSpec) -> Result<Measured
         .condition("gain_tuned")
         .context("the table has no gain-tuning condition")?;
     let track = tracking(r, &r.setting(gain_tuned, TaskKind::PnpBox)?)?;
-    m.set_value("adapter", track.0);
-    m.set_value("gain_tuned", track.1);
-    m.set_value("accumulate", track.2);
-    m.vars = vec![("kp", track.3 .0), ("kd", track.3 .1)];
+    let avg = |v: &[f64]| mean(v.iter().copied());
+    m.set_samples("adapter", track.adapter_mm.clone());
+    m.set_samples("gain_tuned", track.tuned_mm.clone());
+    m.set_samples("accumulate", track.accumulate_mm.clone());
+    m.vars = vec![("kp", track.chosen.0), ("kd", track.chosen.1)];
     m.number(
         "tracking_mm_adapter_tuned_accumulate",
-        (track.0, track.1, track.2),
+        (
+            avg(&track.adapter_mm),
+            avg(&track.tuned_mm),
+            avg(&track.accumulate_mm),
+        ),
     );
-    m.number("gain_tuning_choice", track.3);
+    m.number(
+        "tracking_per_episode_mm_adapter_tuned_accumulate",
+        (&track.adapter_mm, &track.tuned_mm, &track.accumulate_mm),
+    );
+    m.number("gain_tuning_choice", track.chosen);
     Ok(m)
 }
 
-/// (adapter, gain tuning, accumulation) tracking errors (mm) of teleop
-/// episodes from unit 1 replayed on the gain-tuning setting's arm (unit 2),
-/// and the gains gain tuning chose (cached).
-type Tracking = (f64, f64, f64, (f64, f64));
+/// The per-episode tracking errors (mm) of teleop episodes from unit 1
+/// replayed on the gain-tuning setting's arm (unit 2) by each method, and
+/// the gains gain tuning chose (cached).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct Tracking {
+    /// Δp through the adapter.
+    adapter_mm: Vec<f64>,
+    /// Δp sent raw on the tuned gains.
+    tuned_mm: Vec<f64>,
+    /// Delta accumulation.
+    accumulate_mm: Vec<f64>,
+    /// The gains gain tuning chose, (Kp, Kd) scales.
+    chosen: (f64, f64),
+}
 
 fn tracking(r: &Runner, gain_tuned: &EvalSetting) -> Result<Tracking> {
     let name = "alternatives-tracking.json";
@@ -97,7 +116,7 @@ fn tracking(r: &Runner, gain_tuned: &EvalSetting) -> Result<Tracking> {
         &mut rng,
         &|| {},
     )?;
-    let adapter_mm = mean(res.iter().map(|r| r.deltas_adapter.mean_pos_mm));
+    let adapter_mm: Vec<f64> = res.iter().map(|r| r.deltas_adapter.mean_pos_mm).collect();
     let engine::Prepared {
         arm: tuned,
         calibration: summary,
@@ -111,14 +130,19 @@ fn tracking(r: &Runner, gain_tuned: &EvalSetting) -> Result<Tracking> {
         arm.reset_home()?;
         errs.push(replay_accumulate(&mut arm, ep, 4)?);
     }
-    let t = (adapter_mm, tuned_mm, mean(errs.into_iter()), chosen);
-    r.cache().store(name, &(n, r.seed(), t))?;
+    let t = Tracking {
+        adapter_mm,
+        tuned_mm,
+        accumulate_mm: errs,
+        chosen,
+    };
+    r.cache().store(name, &(n, r.seed(), &t))?;
     Ok(t)
 }
 
-/// Mean tracking error (mm) of `eps`' deltas sent raw (a frozen identity
-/// adapter) on the FR3 `spec`.
-fn replay_raw(spec: &ArmSpec, eps: &[Episode]) -> Result<f64> {
+/// The tracking error (mm) of each of `eps`' deltas sent raw (a frozen
+/// identity adapter) on the FR3 `spec`.
+fn replay_raw(spec: &ArmSpec, eps: &[Episode]) -> Result<Vec<f64>> {
     let mut arm = AnyArm::new(RobotKind::Fr3, spec)?;
     let mut errs = vec![];
     for ep in eps {
@@ -134,7 +158,7 @@ fn replay_raw(spec: &ArmSpec, eps: &[Episode]) -> Result<f64> {
         )?;
         errs.push(d.mean_pos_mm);
     }
-    Ok(mean(errs.into_iter()))
+    Ok(errs)
 }
 
 /// Replay `ep`'s deltas in chunks of `n` by delta accumulation on `arm`:

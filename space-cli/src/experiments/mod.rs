@@ -2,7 +2,9 @@
 //!
 //! - [`TABLE`] describes every experiment by data: its conditions (each
 //!   with the paper's figure, how it is measured and how it is shown) and
-//!   its claims (each with its pass rule); the vocabulary is in [`spec`].
+//!   its claims (each with its test and the paper's numbers); the
+//!   vocabulary is in [`spec`], the one rule every claim is judged by in
+//!   [`verdict`].
 //! - A [`Runner`] runs one experiment by id: the experiment's own code
 //!   makes its datasets and policies (`experiments/replay.rs` for the
 //!   tracking tests, `transfer.rs` for the cross-embodiment ones,
@@ -26,7 +28,7 @@
 //! let mut runner = Runner::new(&out, Preset::smoke(), 0, Some(2))?;
 //! let e = runner.run("replay")?;
 //! for c in &e.claims {
-//!     println!("{}: {} ({})", c.claim, c.reproduced, c.measured);
+//!     println!("{}: {} ({})", c.claim, c.verdict, c.measured);
 //! }
 //! # Ok::<(), anyhow::Error>(())
 //! ```
@@ -37,6 +39,7 @@ mod robustness;
 pub mod spec;
 mod table;
 mod transfer;
+pub mod verdict;
 
 pub use spec::{ClaimSpec, Condition, ExperimentSpec, PaperFigure};
 pub use table::TABLE;
@@ -479,9 +482,16 @@ impl Measured {
             .with_context(|| format!("condition {id} was not measured"))
     }
 
-    /// Set condition `id`'s measured value.
+    /// Set condition `id`'s measured value (a derived one, without samples).
     pub(crate) fn set_value(&mut self, id: &str, v: f64) {
         self.values.entry(id.to_string()).or_default().value = Some(v);
+    }
+
+    /// Set condition `id`'s per-sample values; its value is their mean.
+    pub(crate) fn set_samples(&mut self, id: &str, samples: Vec<f64>) {
+        let m = self.values.entry(id.to_string()).or_default();
+        m.value = Some(mean(samples.iter().copied()));
+        m.samples = samples;
     }
 
     /// Record an extra number.
@@ -492,7 +502,23 @@ impl Measured {
 
     /// The average success (%) of per-task condition `id` over the tasks.
     pub(crate) fn average_pct(&self, id: &str) -> Result<f64> {
-        Averages { m: self }.pct(id)
+        let each = self
+            .tasks
+            .iter()
+            .map(|&t| {
+                let (s, n) = ForTask {
+                    m: self,
+                    task: Some(t),
+                }
+                .counts(id)?;
+                Ok(if n == 0 {
+                    0.0
+                } else {
+                    100.0 * s as f64 / n as f64
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(mean(each.into_iter()))
     }
 
     fn var(&self, name: &str, task: Option<TaskKind>) -> Option<Fill> {
@@ -513,57 +539,58 @@ struct ForTask<'a> {
 }
 
 impl Reading for ForTask<'_> {
-    fn pct(&self, id: &str) -> Result<f64> {
+    fn counts(&self, id: &str) -> Result<(usize, usize)> {
         let v = self.m.get(&expand(id, self.task))?;
-        Ok(v.rate.as_ref().context("no success rate measured")?.pct())
+        let r = &v.rate.as_ref().context("no success rate measured")?.rate;
+        Ok((r.successes, r.trials))
     }
-    fn completion(&self, id: &str) -> Result<Option<f64>> {
+    fn completions(&self, id: &str) -> Result<Vec<f64>> {
+        let id = expand(id, self.task);
+        let evals = self
+            .m
+            .evals
+            .get(&id)
+            .with_context(|| format!("condition {id} has no rollouts"))?;
+        Ok(evals
+            .iter()
+            .flat_map(|e| &e.outcomes)
+            .filter_map(|o| o.completion_time_s)
+            .collect())
+    }
+    fn samples(&self, id: &str) -> Result<Vec<f64>> {
         let v = self.m.get(&expand(id, self.task))?;
-        Ok(v.rate
-            .as_ref()
-            .context("no success rate measured")?
-            .median_completion_s)
-    }
-    fn value(&self, id: &str) -> Result<f64> {
-        self.m
-            .get(&expand(id, self.task))?
-            .value
-            .with_context(|| format!("condition {id} has no measured value"))
+        anyhow::ensure!(
+            !v.samples.is_empty() || v.value.is_some(),
+            "condition {id} has no measured value"
+        );
+        Ok(v.samples.clone())
     }
 }
 
-/// Each condition's average over the experiment's tasks.
+/// Each condition pooled over the experiment's tasks.
 struct Averages<'a> {
     m: &'a Measured,
 }
 
-impl Averages<'_> {
-    fn each(&self, id: &str, f: &dyn Fn(&ForTask<'_>) -> Result<f64>) -> Result<f64> {
-        let v = self
-            .m
-            .tasks
-            .iter()
-            .map(|&t| {
-                f(&ForTask {
-                    m: self.m,
-                    task: Some(t),
-                })
-            })
-            .collect::<Result<Vec<_>>>()
-            .with_context(|| format!("averaging {id}"))?;
-        Ok(mean(v.into_iter()))
-    }
-}
-
 impl Reading for Averages<'_> {
-    fn pct(&self, id: &str) -> Result<f64> {
-        self.each(id, &|r| r.pct(id))
+    fn counts(&self, id: &str) -> Result<(usize, usize)> {
+        let mut all = (0, 0);
+        for &t in &self.m.tasks {
+            let (s, n) = ForTask {
+                m: self.m,
+                task: Some(t),
+            }
+            .counts(id)
+            .with_context(|| format!("pooling {id} over the tasks"))?;
+            all = (all.0 + s, all.1 + n);
+        }
+        Ok(all)
     }
-    fn completion(&self, id: &str) -> Result<Option<f64>> {
-        anyhow::bail!("no average completion time of {id}")
+    fn completions(&self, id: &str) -> Result<Vec<f64>> {
+        anyhow::bail!("no completion times of {id} over the tasks")
     }
-    fn value(&self, id: &str) -> Result<f64> {
-        self.each(id, &|r| r.value(id))
+    fn samples(&self, id: &str) -> Result<Vec<f64>> {
+        anyhow::bail!("no samples of {id} over the tasks")
     }
 }
 

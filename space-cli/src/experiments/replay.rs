@@ -44,22 +44,36 @@ fn target(r: &Runner, unit: HardwareUnit) -> ArmSpec {
     }
 }
 
-/// (commands, Δp + adapter) mean errors, mm.
-fn avg(res: &[EpisodeResult]) -> (f64, f64) {
-    (
-        mean(res.iter().map(|r| r.commands.mean_pos_mm)),
-        mean(res.iter().map(|r| r.deltas_adapter.mean_pos_mm)),
-    )
+/// The per-episode Δp + adapter errors, mm.
+fn adapter_errors(res: &[EpisodeResult]) -> Vec<f64> {
+    res.iter().map(|r| r.deltas_adapter.mean_pos_mm).collect()
 }
 
-/// The cached replay errors (commands, adapter), mm.
+/// One replay's per-episode errors, mm: by commands and by Δp + adapter.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct PerEpisode {
+    commands: Vec<f64>,
+    adapter: Vec<f64>,
+}
+
+impl PerEpisode {
+    /// (commands, Δp + adapter) mean errors, mm.
+    fn means(&self) -> (f64, f64) {
+        (
+            mean(self.commands.iter().copied()),
+            mean(self.adapter.iter().copied()),
+        )
+    }
+}
+
+/// The cached replay errors per episode, mm.
 #[derive(Serialize, Deserialize)]
 struct Replays {
     n: usize,
     seed: u64,
-    ur5_on_fr3: (f64, f64),
-    u1_on_u1: (f64, f64),
-    u1_on_u2: (f64, f64),
+    ur5_on_fr3: PerEpisode,
+    u1_on_u1: PerEpisode,
+    u1_on_u2: PerEpisode,
 }
 
 /// Demos per task for `n` replay episodes in all (at least one per task).
@@ -83,9 +97,12 @@ fn replays(r: &Runner, n: usize) -> Result<Replays> {
     };
     let ur5 = record_demos(&setup, RobotKind::Ur5, &ArmSpec::default())?;
     let fr3 = record_demos(&setup, RobotKind::Fr3, &ArmSpec::default())?;
-    let on = |unit: HardwareUnit, eps: &[_]| -> Result<(f64, f64)> {
+    let on = |unit: HardwareUnit, eps: &[_]| -> Result<PerEpisode> {
         let row = replay_demos(&setup, RobotKind::Fr3, &target(r, unit), eps)?;
-        Ok((row.commands_mm, row.adapter_mm))
+        Ok(PerEpisode {
+            commands: row.per_episode.iter().map(|e| e.1).collect(),
+            adapter: row.per_episode.iter().map(|e| e.2).collect(),
+        })
     };
     let c = Replays {
         n,
@@ -109,20 +126,23 @@ pub(super) fn replay(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
         per_task(n)
     ));
     let c = replays(r, n)?;
-    m.set_value("ur5_on_fr3_commands", c.ur5_on_fr3.0);
-    m.set_value("ur5_on_fr3_adapter", c.ur5_on_fr3.1);
-    m.set_value("unit1_on_unit1_commands", c.u1_on_u1.0);
-    m.set_value("unit1_on_unit2_commands", c.u1_on_u2.0);
-    m.set_value("unit1_on_unit2_adapter", c.u1_on_u2.1);
-    m.number("ur5_on_fr3_mm", c.ur5_on_fr3);
-    m.number("unit1_on_unit1_mm", c.u1_on_u1);
-    m.number("unit1_on_unit2_mm", c.u1_on_u2);
+    m.set_samples("ur5_on_fr3_commands", c.ur5_on_fr3.commands.clone());
+    m.set_samples("ur5_on_fr3_adapter", c.ur5_on_fr3.adapter.clone());
+    m.set_samples("unit1_on_unit1_commands", c.u1_on_u1.commands.clone());
+    m.set_samples("unit1_on_unit2_commands", c.u1_on_u2.commands.clone());
+    m.set_samples("unit1_on_unit2_adapter", c.u1_on_u2.adapter.clone());
+    m.number("ur5_on_fr3_mm", c.ur5_on_fr3.means());
+    m.number("unit1_on_unit1_mm", c.u1_on_u1.means());
+    m.number("unit1_on_unit2_mm", c.u1_on_u2.means());
+    m.number("ur5_on_fr3_per_episode_mm", &c.ur5_on_fr3);
+    m.number("unit1_on_unit1_per_episode_mm", &c.u1_on_u1);
+    m.number("unit1_on_unit2_per_episode_mm", &c.u1_on_u2);
     let plot = "plots/replay.svg";
     crate::plot::bars(
         &r.out().join(plot),
         "Replay tracking error (mean TCP position error)",
         "mm",
-        (c.ur5_on_fr3.0.max(c.u1_on_u2.0) * 1.15).max(1.0),
+        (c.ur5_on_fr3.means().0.max(c.u1_on_u2.means().0) * 1.15).max(1.0),
         &r.bars(spec, &m)?,
     )?;
     m.plots.push(plot.into());
@@ -188,7 +208,7 @@ pub(super) fn calib_traj(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
     let name = "calib-traj.json";
     let cached = r
         .cache()
-        .load::<(usize, u64, Vec<f64>)>(name)
+        .load::<(usize, u64, Vec<Vec<f64>>)>(name)
         .filter(|c| c.0 == n && c.1 == r.seed());
     let errs = match cached {
         Some(c) => c.2,
@@ -208,22 +228,24 @@ pub(super) fn calib_traj(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
                     ..Default::default()
                 };
                 let (res, _, _) = replay_on(RobotKind::Fr3, &spec, &fr3, &calib, &mut rng, &|| {})?;
-                out.push(avg(&res).1);
+                out.push(adapter_errors(&res));
             }
             r.cache().store(name, &(n, r.seed(), &out))?;
             out
         }
     };
+    let means: Vec<f64> = errs.iter().map(|e| mean(e.iter().copied())).collect();
     for (id, v) in ["random", "circle", "square"].iter().zip(&errs) {
-        m.set_value(id, *v);
+        m.set_samples(id, v.clone());
     }
-    m.number("replay_error_mm_random_circle_square", &errs);
+    m.number("replay_error_mm_random_circle_square", &means);
+    m.number("replay_error_per_episode_mm_random_circle_square", &errs);
     let plot = "plots/calib-traj.svg";
     crate::plot::bars(
         &r.out().join(plot),
         "Replay error on unit 2 by calibration motion",
         "mm",
-        (errs.iter().cloned().fold(0.0, f64::max) * 1.15).max(1.0),
+        (means.iter().cloned().fold(0.0, f64::max) * 1.15).max(1.0),
         &r.bars(spec, &m)?,
     )?;
     m.plots.push(plot.into());

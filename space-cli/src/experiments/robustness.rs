@@ -32,9 +32,10 @@ pub(super) fn payload(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
          > 0.5)."
             .into(),
     )?;
-    let (rise, trace) = bias_around_grasp(m.evals.get("space").map_or(&[][..], |e| e));
-    m.set_value("bias_z_rise_mm", rise);
-    m.number("bias_z_rise_mm", rise);
+    let (rises, trace) = bias_around_grasp(m.evals.get("space").map_or(&[][..], |e| e));
+    m.set_samples("bias_z_rise_mm", rises.clone());
+    m.number("bias_z_rise_mm", mean(rises.iter().copied()));
+    m.number("bias_z_rise_per_rollout_mm", &rises);
     m.number("bias_z_trace_s_mm", &trace);
     let plot = "plots/payload-bias.svg";
     crate::plot::lines(
@@ -49,15 +50,16 @@ pub(super) fn payload(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
 }
 
 /// The adapter's b_z around the grasp (the first tick with a gripper
-/// target above 0.5) over the traced rollouts at 15 Hz: the rise, mm (mean
-/// 1–3 s after the grasp − mean in the 0.5 s before), and the mean trace
+/// target above 0.5) over the traced rollouts at 15 Hz: each rollout's
+/// rise, mm (its mean 1–3 s after the grasp − its mean in the 0.5 s
+/// before; rollouts without both windows left out), and the mean trace
 /// from 2 s before to 4 s after, `(s from the grasp, mm)`.
-fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (f64, Vec<(f64, f64)>) {
+fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (Vec<f64>, Vec<(f64, f64)>) {
     let hz = 15.0;
     let (before, after) = (hz as usize * 2, hz as usize * 4);
     let mut sum = vec![0.0; before + after];
     let mut cnt = vec![0usize; before + after];
-    let (mut pre, mut post) = (vec![], vec![]);
+    let mut rises = vec![];
     for o in evals.iter().flat_map(|e| &e.outcomes) {
         let Some(g) = o.gripper_trace.iter().position(|&g| g > 0.5) else {
             continue;
@@ -72,8 +74,11 @@ fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (f64, Vec<(f64, f6
         let bz = |r: std::ops::Range<usize>| {
             mean(o.bias_trace.get(r).unwrap_or(&[]).iter().map(|b| b[2]))
         };
-        pre.push(bz(g.saturating_sub(8)..g));
-        post.push(bz(g + 15..(g + 45).min(o.bias_trace.len())));
+        let pre = bz(g.saturating_sub(8)..g);
+        let post = bz(g + 15..(g + 45).min(o.bias_trace.len()));
+        if pre.is_finite() && post.is_finite() {
+            rises.push(1e3 * (post - pre));
+        }
     }
     let trace: Vec<(f64, f64)> = (0..before + after)
         .filter(|&k| cnt[k] > 0)
@@ -84,18 +89,15 @@ fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (f64, Vec<(f64, f6
             )
         })
         .collect();
-    let rise = 1e3
-        * (mean(post.iter().copied().filter(|v| v.is_finite()))
-            - mean(pre.iter().copied().filter(|v| v.is_finite())));
-    (rise, trace)
+    (rises, trace)
 }
 
 #[cfg(test)]
 mod tests {
     #[test]
-    fn no_traced_grasp_gives_no_trace_and_an_undefined_rise() {
-        let (rise, trace) = super::bias_around_grasp(&[]);
-        assert!(rise.is_nan());
+    fn no_traced_grasp_gives_no_trace_and_no_rise() {
+        let (rises, trace) = super::bias_around_grasp(&[]);
+        assert!(rises.is_empty());
         assert!(trace.is_empty());
     }
 }

@@ -1,14 +1,19 @@
 //! The vocabulary of the experiment table ([`super::TABLE`]): what a
 //! condition is ([`Condition`]), what the paper reports for it
 //! ([`PaperFigure`]), and what a claim tests ([`ClaimSpec`], [`Test`]) with
-//! its pass rule, judged on the simulated numbers.
+//! its comparisons, each judged on the simulated numbers by the one rule
+//! of [`super::verdict`].
 //!
 //! Texts in the table are templates: `{t}` is the task of a per-task
 //! condition, `{paper}` / `{half}` the paper's number a claim is judged
-//! against (and half of it), `{min}`, `{max}`, `{tolerance}`, `{factor}`
-//! a test's own thresholds, and `{ID}` the paper's number for condition
-//! `ID`. `{NAME:.1}` prints one decimal, `{NAME}` the shortest exact form.
+//! against (and half of it), `{needed}` what the rule asks of the
+//! comparison (half the paper's gap, or the square root of the paper's
+//! ratio), `{paper2}` / `{needed2}` the same for a claim's second
+//! comparison, `{tolerance}` and `{much}` a test's own numbers, and `{ID}`
+//! the paper's number for condition `ID`. `{NAME:.1}` prints one decimal,
+//! `{NAME}` the shortest exact form.
 
+use super::verdict::{Comparison, Verdict};
 use crate::engine::ExecutorKind;
 use crate::results::{Claim, Pooled};
 use anyhow::{Context, Result};
@@ -64,6 +69,14 @@ impl PaperFigure {
     pub fn gap(&self) -> Option<f64> {
         match *self {
             Self::Gap(v) | Self::GapOverCommands(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    /// The median completion time it states, s.
+    pub fn completion(&self) -> Option<f64> {
+        match *self {
+            Self::Completion(v) | Self::KeptWithCompletion(v) => Some(v),
             _ => None,
         }
     }
@@ -331,95 +344,85 @@ impl Condition {
     }
 }
 
-/// Where the paper's number a claim is judged against comes from.
+/// Where the paper's numbers a claim is judged against come from (one per
+/// comparison of its test).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Paper {
-    /// The test needs none.
+    /// The test needs none (a kept success: its tolerance is the number).
     None,
     /// The test's conditions' figures: a gap is SPACE's figure minus the
     /// baseline's (or the gap SPACE's figure states); a drop is the
     /// reference's figure minus the other's (or the loss the other's
-    /// states); a ratio is the ratio of the two tracking errors.
+    /// states); a ratio is the ratio of the two tracking errors (or
+    /// completion times); for an ordering, one ratio per other condition.
     Figures,
     /// The figure of this condition.
     Of(&'static str),
-    /// Stated with the claim (the paper gives it in words only).
+    /// Stated with the claim (the paper gives it in words only; the table
+    /// says why it is this number). For an ordering, used for every
+    /// comparison.
     Stated(f64),
     /// Stated with the claim, per task.
     PerTask(&'static [(TaskKind, f64)]),
 }
 
-/// What a claim tests: its pass rule on the simulated numbers. Condition
-/// ids may contain `{t}`.
+/// What a claim tests, each judged by the one rule of
+/// [`super::verdict`] ([`super::verdict::RULE`]) against the paper's
+/// numbers ([`Paper`]). Condition ids may contain `{t}`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Test {
-    /// SPACE − baseline success ≥ ½ × the paper's gap.
+    /// SPACE's success above the baseline's by the paper's gap: the gap
+    /// rule on SPACE − baseline (pooled successes of each).
     Gap {
         /// SPACE's condition.
         space: &'static str,
         /// The baseline's.
         base: &'static str,
     },
-    /// `from` − `to` success ≥ ½ × the paper's drop.
+    /// `from`'s success above `to`'s by the paper's drop: the gap rule on
+    /// `from` − `to`.
     Drop {
         /// The reference condition.
         from: &'static str,
         /// The condition that loses.
         to: &'static str,
     },
-    /// `to`'s success ≥ `from`'s − `tolerance` pp.
+    /// `to`'s success kept within `tolerance` pp of `from`'s: reproduced
+    /// when the interval of `to` − `from` lies above −`tolerance`, not
+    /// reproduced when it lies below, undecided otherwise.
     Kept {
         /// The reference condition.
         from: &'static str,
         /// The condition that keeps it.
         to: &'static str,
-        /// Allowed loss, pp.
+        /// Allowed loss, pp (the paper says "kept" in words only).
         tolerance: f64,
     },
-    /// `to`'s median completion ≤ `factor` × `from`'s.
+    /// `to` finishes faster than `from`: the ratio rule on the mean
+    /// completion times of their successes, `from` / `to`.
     Faster {
         /// The reference condition.
         from: &'static str,
         /// The faster one.
         to: &'static str,
-        /// Largest ratio of the completion times.
-        factor: f64,
     },
-    /// `raw` succeeds at most `max` % and ≥ `min` pp below `adapter`.
-    Fails {
-        /// The failing condition.
-        raw: &'static str,
-        /// The reference.
-        adapter: &'static str,
-        /// Largest success, %.
-        max: f64,
-        /// Smallest gap below the reference, pp.
-        min: f64,
-    },
-    /// `a`'s success > `b`'s.
-    Above {
-        /// The better one.
-        a: &'static str,
-        /// The other.
-        b: &'static str,
-    },
-    /// `best`'s tracking error is below every one of `others`.
+    /// `best`'s error below each of `others`': the ratio rule on each
+    /// `other` / `best` (mean per-sample errors).
     Lowest {
         /// The best.
         best: &'static str,
         /// The others.
         others: &'static [&'static str],
     },
-    /// `num`'s tracking error ≥ `min` × `den`'s.
+    /// `num`'s error above `den`'s: the ratio rule on `num` / `den`.
     Ratio {
         /// The larger error.
         num: &'static str,
         /// The smaller.
         den: &'static str,
-        /// Smallest ratio.
-        min: f64,
     },
-    /// `worse`'s error ≥ `min` × `than`'s and ≥ `min` × `adapter`'s.
+    /// `worse`'s error above `than`'s (by the paper's ratio) and above
+    /// `adapter`'s (by `much`): the ratio rule on both.
     Worse {
         /// The condition that tracks worse.
         worse: &'static str,
@@ -427,14 +430,47 @@ pub enum Test {
         than: &'static str,
         /// The adapter's condition.
         adapter: &'static str,
-        /// Smallest ratio.
-        min: f64,
+        /// The ratio `worse` / `adapter` is judged against (the paper
+        /// gives that comparison in words only).
+        much: f64,
     },
-    /// `of`'s value > 0.
+    /// `of`'s per-sample values have a mean above the paper's (stated)
+    /// size: the rule on their mean.
     Positive {
         /// The condition.
         of: &'static str,
     },
+}
+
+impl Test {
+    /// Whether its comparisons are ratios (half the paper's size is the
+    /// square root of the paper's ratio) rather than differences.
+    pub fn on_ratios(&self) -> bool {
+        matches!(
+            self,
+            Test::Faster { .. } | Test::Lowest { .. } | Test::Ratio { .. } | Test::Worse { .. }
+        )
+    }
+
+    /// How many paper numbers it is judged against.
+    pub fn comparisons(&self) -> usize {
+        match self {
+            Test::Kept { .. } => 0,
+            Test::Lowest { others, .. } => others.len(),
+            Test::Worse { .. } => 2,
+            _ => 1,
+        }
+    }
+
+    /// What the rule asks of a comparison against the paper's `paper`:
+    /// half of it (the square root of a ratio).
+    pub fn needed(&self, paper: f64) -> f64 {
+        if self.on_ratios() {
+            paper.sqrt()
+        } else {
+            paper / 2.0
+        }
+    }
 }
 
 /// Whether a claim is judged once per task or on the averages over the tasks.
@@ -442,7 +478,8 @@ pub enum Test {
 pub enum Over {
     /// Once (or once per task, for per-task conditions).
     Each,
-    /// On each condition's average over the tasks.
+    /// On each condition's success pooled over the tasks (the average
+    /// rate, the tasks having the same rollout count).
     Average,
 }
 
@@ -455,18 +492,19 @@ pub struct ClaimSpec {
     pub rule: &'static str,
     /// The test.
     pub test: Test,
-    /// Where the paper's number comes from.
+    /// Where the paper's numbers come from.
     pub paper: Paper,
     /// Per task or on averages.
     pub over: Over,
 }
 
 /// The standard rule of a gap claim.
-pub const GAP_RULE: &str = "SPACE − baseline ≥ ½ × the paper's gap ({half:.0} pp)";
+pub const GAP_RULE: &str =
+    "SPACE − baseline ≥ ½ × the paper's gap ({half:.0} pp), 95 % interval above 0";
 
 impl ClaimSpec {
-    /// "SPACE beats the baseline": reproduced when the simulated gap is at
-    /// least half the paper's, read from the two conditions' figures.
+    /// "SPACE beats the baseline": the gap rule on the two conditions,
+    /// the paper's gap read from their figures.
     pub const fn gap(claim: &'static str, space: &'static str, base: &'static str) -> Self {
         Self {
             claim,
@@ -477,7 +515,7 @@ impl ClaimSpec {
         }
     }
 
-    /// A claim with its own rule, the paper's number from the figures.
+    /// A claim with its own rule text, the paper's numbers from the figures.
     pub const fn new(claim: &'static str, rule: &'static str, test: Test) -> Self {
         Self {
             claim,
@@ -488,7 +526,7 @@ impl ClaimSpec {
         }
     }
 
-    /// With the paper's number from `paper`.
+    /// With the paper's numbers from `paper`.
     pub const fn paper(mut self, paper: Paper) -> Self {
         self.paper = paper;
         self
@@ -504,15 +542,13 @@ impl ClaimSpec {
     pub fn conditions(&self) -> Vec<&'static str> {
         let mut ids = match self.test {
             Test::Gap { space, base } => vec![space, base],
-            Test::Drop { from, to }
-            | Test::Kept { from, to, .. }
-            | Test::Faster { from, to, .. } => vec![from, to],
-            Test::Fails { raw, adapter, .. } => vec![raw, adapter],
-            Test::Above { a, b } => vec![a, b],
+            Test::Drop { from, to } | Test::Kept { from, to, .. } | Test::Faster { from, to } => {
+                vec![from, to]
+            }
             Test::Lowest { best, others } => std::iter::once(best)
                 .chain(others.iter().copied())
                 .collect(),
-            Test::Ratio { num, den, .. } => vec![num, den],
+            Test::Ratio { num, den } => vec![num, den],
             Test::Worse {
                 worse,
                 than,
@@ -527,13 +563,11 @@ impl ClaimSpec {
         ids
     }
 
-    /// The test's own thresholds, by placeholder name.
+    /// The test's own numbers, by placeholder name.
     fn params(&self) -> Vec<(&'static str, f64)> {
         match self.test {
             Test::Kept { tolerance, .. } => vec![("tolerance", tolerance)],
-            Test::Faster { factor, .. } => vec![("factor", factor)],
-            Test::Fails { max, min, .. } => vec![("max", max), ("min", min)],
-            Test::Ratio { min, .. } | Test::Worse { min, .. } => vec![("min", min)],
+            Test::Worse { much, .. } => vec![("much", much)],
             _ => vec![],
         }
     }
@@ -544,8 +578,13 @@ impl ClaimSpec {
 pub struct Measurement {
     /// The pooled success of its rollouts.
     pub rate: Option<Pooled>,
-    /// Its measured value (a tracking error in mm, a bias in mm, a gap in pp).
+    /// Its measured value (a tracking error in mm, a bias in mm, a gap in
+    /// pp): the mean of `samples` where it has them.
     pub value: Option<f64>,
+    /// The per-sample values its value is the mean of (per-episode
+    /// tracking errors, per-rollout bias rises), which the rule's
+    /// intervals read; empty for a derived value.
+    pub samples: Vec<f64>,
 }
 
 impl Measurement {
@@ -553,15 +592,15 @@ impl Measurement {
     pub fn rate(p: Pooled) -> Self {
         Self {
             rate: Some(p),
-            value: None,
+            ..Default::default()
         }
     }
 
     /// A value measurement.
     pub fn value(v: f64) -> Self {
         Self {
-            rate: None,
             value: Some(v),
+            ..Default::default()
         }
     }
 
@@ -583,100 +622,112 @@ impl Measurement {
     }
 }
 
-/// What a test reads: success (%), completion (s) and values of the
-/// conditions by their table id (a reading for one task replaces `{t}`; one
-/// for the averages averages over the tasks).
+/// What a test reads, by condition table id (a reading for one task
+/// replaces `{t}`; one for the averages pools over the tasks).
 pub(crate) trait Reading {
-    /// Success of `id`, %.
-    fn pct(&self, id: &str) -> Result<f64>;
-    /// Median completion of `id`, s.
-    fn completion(&self, id: &str) -> Result<Option<f64>>;
-    /// The measured value of `id`.
-    fn value(&self, id: &str) -> Result<f64>;
+    /// Successes and trials of `id`, pooled over training seeds.
+    fn counts(&self, id: &str) -> Result<(usize, usize)>;
+    /// Completion times of `id`'s successful rollouts, s.
+    fn completions(&self, id: &str) -> Result<Vec<f64>>;
+    /// The per-sample measured values of `id`.
+    fn samples(&self, id: &str) -> Result<Vec<f64>>;
+}
+
+/// Success of `(successes, trials)`, % (0 for no trials).
+fn pct((s, n): (usize, usize)) -> f64 {
+    if n == 0 {
+        0.0
+    } else {
+        100.0 * s as f64 / n as f64
+    }
 }
 
 impl Test {
-    /// The measured text and the verdict, with `paper` the paper's number
-    /// the rule is judged against (for gaps and drops).
-    pub(crate) fn judge(&self, r: &dyn Reading, paper: Option<f64>) -> Result<(String, bool)> {
-        let half = || {
+    /// The measured text and the comparisons (each with its interval and
+    /// verdict under the one rule), with `paper` the paper's numbers, one
+    /// per comparison ([`paper_numbers`]).
+    pub(crate) fn judge(
+        &self,
+        r: &dyn Reading,
+        paper: &[f64],
+    ) -> Result<(String, Vec<Comparison>)> {
+        let p = |k: usize| {
             paper
-                .map(|p| p / 2.0)
+                .get(k)
+                .copied()
                 .context("the rule needs the paper's number")
         };
+        let mean = |v: &[f64]| crate::results::mean(v.iter().copied());
         Ok(match *self {
             Test::Gap { space, base } => {
-                let (s, b) = (r.pct(space)?, r.pct(base)?);
-                let gap = s - b;
-                (
-                    format!("{gap:+.0} pp ({s:.0} % vs {b:.0} %)"),
-                    gap >= half()?,
-                )
+                let (s, b) = (r.counts(space)?, r.counts(base)?);
+                let c = Comparison::gap(format!("{space} − {base}"), s, b, p(0)? / 2.0);
+                let (s, b) = (pct(s), pct(b));
+                (format!("{:+.0} pp ({s:.0} % vs {b:.0} %)", s - b), vec![c])
             }
             Test::Drop { from, to } => {
-                let (a, b) = (r.pct(from)?, r.pct(to)?);
-                (format!("{a:.0} % → {b:.0} %"), a - b >= half()?)
+                let (a, b) = (r.counts(from)?, r.counts(to)?);
+                let c = Comparison::gap(format!("{from} − {to}"), a, b, p(0)? / 2.0);
+                (format!("{:.0} % → {:.0} %", pct(a), pct(b)), vec![c])
             }
             Test::Kept {
                 from,
                 to,
                 tolerance,
             } => {
-                let (a, b) = (r.pct(from)?, r.pct(to)?);
-                (format!("{a:.0} % → {b:.0} %"), b >= a - tolerance)
+                let (a, b) = (r.counts(from)?, r.counts(to)?);
+                let c = Comparison::kept(format!("{to} − {from}"), b, a, tolerance);
+                (format!("{:.0} % → {:.0} %", pct(a), pct(b)), vec![c])
             }
-            Test::Faster { from, to, factor } => match (r.completion(from)?, r.completion(to)?) {
-                (Some(a), Some(b)) => (format!("{a:.1} s → {b:.1} s"), b <= factor * a),
-                _ => ("no successes".into(), false),
-            },
-            Test::Fails {
-                raw,
-                adapter,
-                max,
-                min,
-            } => {
-                let (a, b) = (r.pct(raw)?, r.pct(adapter)?);
-                (format!("{a:.0} % vs {b:.0} %"), a <= max && b - a >= min)
-            }
-            Test::Above { a, b } => {
-                let (x, y) = (r.pct(a)?, r.pct(b)?);
-                (format!("{x:.0} % vs {y:.0} %"), x > y)
+            Test::Faster { from, to } => {
+                let (a, b) = (r.completions(from)?, r.completions(to)?);
+                let c = Comparison::ratio(format!("{from} / {to}"), &a, &b, p(0)?);
+                let text = if a.is_empty() || b.is_empty() {
+                    "no successes".into()
+                } else {
+                    format!("mean {:.1} s → {:.1} s", mean(&a), mean(&b))
+                };
+                (text, vec![c])
             }
             Test::Lowest { best, others } => {
-                let e = r.value(best)?;
-                let rest = others
-                    .iter()
-                    .map(|o| r.value(o))
-                    .collect::<Result<Vec<_>>>()?;
-                let all: Vec<String> = std::iter::once(e)
-                    .chain(rest.iter().copied())
-                    .map(|v| format!("{v:.1}"))
-                    .collect();
-                (
-                    format!("{} mm", all.join(" / ")),
-                    rest.iter().all(|&o| e < o),
-                )
+                let e = r.samples(best)?;
+                let mut all = vec![format!("{:.1}", mean(&e))];
+                let mut cs = Vec::new();
+                for (k, o) in others.iter().enumerate() {
+                    let v = r.samples(o)?;
+                    all.push(format!("{:.1}", mean(&v)));
+                    cs.push(Comparison::ratio(format!("{o} / {best}"), &v, &e, p(k)?));
+                }
+                (format!("{} mm", all.join(" / ")), cs)
             }
-            Test::Ratio { num, den, min } => {
-                let ratio = r.value(num)? / r.value(den)?;
-                (format!("{ratio:.1}×"), ratio >= min)
+            Test::Ratio { num, den } => {
+                let (a, b) = (r.samples(num)?, r.samples(den)?);
+                let c = Comparison::ratio(format!("{num} / {den}"), &a, &b, p(0)?);
+                (format!("{:.1}×", mean(&a) / mean(&b)), vec![c])
             }
             Test::Worse {
                 worse,
                 than,
                 adapter,
-                min,
+                ..
             } => {
-                let w = r.value(worse)?;
-                let (grow, gain) = (w / r.value(than)?, w / r.value(adapter)?);
+                let w = r.samples(worse)?;
+                let (t, a) = (r.samples(than)?, r.samples(adapter)?);
+                let grow = Comparison::ratio(format!("{worse} / {than}"), &w, &t, p(0)?);
+                let gain = Comparison::ratio(format!("{worse} / {adapter}"), &w, &a, p(1)?);
                 (
-                    format!("{grow:.1}× unit 1's, {gain:.1}× the adapter's"),
-                    grow >= min && gain >= min,
+                    format!(
+                        "{:.1}× unit 1's, {:.1}× the adapter's",
+                        mean(&w) / mean(&t),
+                        mean(&w) / mean(&a)
+                    ),
+                    vec![grow, gain],
                 )
             }
             Test::Positive { of } => {
-                let v = r.value(of)?;
-                (format!("{v:+.2} mm"), v > 0.0)
+                let v = r.samples(of)?;
+                let c = Comparison::mean_mm(of.to_string(), &v, p(0)? / 2.0);
+                (format!("{:+.2} mm", c.estimate), vec![c])
             }
         })
     }
@@ -732,50 +783,68 @@ pub(crate) fn expand(id: &str, task: Option<TaskKind>) -> String {
     }
 }
 
-/// The paper's number `spec` is judged against, from the experiment's
-/// figures (`figure(id)`: the paper's figure of condition `id`).
-pub(crate) fn paper_number(
+/// The paper's numbers `spec` is judged against, one per comparison of
+/// its test, from the experiment's figures (`figure(id)`: the paper's
+/// figure of condition `id`).
+pub(crate) fn paper_numbers(
     spec: &ClaimSpec,
     task: Option<TaskKind>,
     figure: &dyn Fn(&str) -> Result<PaperFigure>,
-) -> Result<Option<f64>> {
+) -> Result<Vec<f64>> {
     let need = |v: Option<f64>, what: &str| {
-        v.map(Some)
-            .with_context(|| format!("`{}`: no paper figure for {what}", spec.claim))
+        v.with_context(|| format!("`{}`: no paper figure for {what}", spec.claim))
+    };
+    let mm = |id: &str| -> Result<f64> { need(figure(id)?.mm(), id) };
+    let one = |v: f64| -> Vec<f64> {
+        let mut all = vec![v; spec.test.comparisons().max(1)];
+        if let Test::Worse { much, .. } = spec.test {
+            all[1] = much;
+        }
+        all
     };
     match spec.paper {
-        Paper::None => Ok(None),
-        Paper::Stated(v) => Ok(Some(v)),
+        Paper::None => Ok(vec![]),
+        Paper::Stated(v) => Ok(one(v)),
         Paper::PerTask(table) => {
             let t = task.context("a per-task paper number needs a task")?;
-            need(
+            let v = need(
                 table.iter().find(|(k, _)| *k == t).map(|(_, v)| *v),
                 t.name(),
-            )
+            )?;
+            Ok(one(v))
         }
-        Paper::Of(id) => need(figure(id)?.numbers().first().copied(), id),
+        Paper::Of(id) => Ok(one(need(figure(id)?.numbers().first().copied(), id)?)),
         Paper::Figures => match spec.test {
             Test::Gap { space, base } => {
                 let (s, b) = (figure(space)?, figure(base)?);
-                match (s.gap(), s.success(), b.success()) {
-                    (Some(g), _, _) => Ok(Some(g)),
-                    (None, Some(s), Some(b)) => Ok(Some(s - b)),
-                    _ => need(None, space),
-                }
+                let v = match (s.gap(), s.success(), b.success()) {
+                    (Some(g), _, _) => Some(g),
+                    (None, Some(s), Some(b)) => Some(s - b),
+                    _ => None,
+                };
+                Ok(one(need(v, space)?))
             }
             Test::Drop { from, to } => {
                 let (a, b) = (figure(from)?, figure(to)?);
-                match (b.loss(), a.success(), b.success()) {
-                    (Some(l), _, _) => Ok(Some(l)),
-                    (None, Some(a), Some(b)) => Ok(Some(a - b)),
-                    _ => need(None, to),
-                }
+                let v = match (b.loss(), a.success(), b.success()) {
+                    (Some(l), _, _) => Some(l),
+                    (None, Some(a), Some(b)) => Some(a - b),
+                    _ => None,
+                };
+                Ok(one(need(v, to)?))
             }
-            Test::Worse { worse, than, .. } => {
-                let (a, b) = (figure(worse)?.mm(), figure(than)?.mm());
-                need(a.zip(b).map(|(a, b)| a / b), worse)
+            Test::Faster { from, to } => {
+                let (a, b) = (figure(from)?.completion(), figure(to)?.completion());
+                Ok(one(need(a.zip(b).map(|(a, b)| a / b), to)?))
             }
-            _ => Ok(None),
+            Test::Lowest { best, others } => {
+                let b = mm(best)?;
+                others.iter().map(|o| Ok(mm(o)? / b)).collect()
+            }
+            Test::Ratio { num, den } => Ok(one(mm(num)? / mm(den)?)),
+            Test::Worse { worse, than, .. } => Ok(one(mm(worse)? / mm(than)?)),
+            Test::Kept { .. } => Ok(vec![]),
+            Test::Positive { of } => need(None, of).map(one),
         },
     }
 }
@@ -788,13 +857,17 @@ pub(crate) fn render_claim(
     reading: &dyn Reading,
     figure: &dyn Fn(&str) -> Result<PaperFigure>,
 ) -> Result<Claim> {
-    let paper = paper_number(spec, task, figure)?;
+    let paper = paper_numbers(spec, task, figure)?;
     let params = spec.params();
     let lookup = |name: &str| -> Option<Fill> {
+        let nth = |k: usize| paper.get(k).copied();
         match name {
             "t" => task.map(|t| Fill::Text(t.name().into())),
-            "paper" => paper.map(Fill::Num),
-            "half" => paper.map(|p| Fill::Num(p / 2.0)),
+            "paper" => nth(0).map(Fill::Num),
+            "paper2" => nth(1).map(Fill::Num),
+            "half" => nth(0).map(|p| Fill::Num(p / 2.0)),
+            "needed" => nth(0).map(|p| Fill::Num(spec.test.needed(p))),
+            "needed2" => nth(1).map(|p| Fill::Num(spec.test.needed(p))),
             _ => params
                 .iter()
                 .find(|(n, _)| *n == name)
@@ -805,12 +878,21 @@ pub(crate) fn render_claim(
                 }),
         }
     };
-    let (measured, reproduced) = spec.test.judge(reading, paper)?;
+    let (measured, mut intervals) = spec.test.judge(reading, &paper)?;
+    for c in &mut intervals {
+        c.what = expand(&c.what, task);
+        if c.what.contains("{t}") {
+            c.what = format!("{} (pooled over the tasks)", c.what.replace("{t}_", ""));
+        }
+    }
+    let verdict = Verdict::all(intervals.iter().map(|c| c.verdict));
     Ok(Claim {
         claim: fill(spec.claim, &lookup)?,
         rule: fill(spec.rule, &lookup)?,
         measured,
-        reproduced,
+        reproduced: verdict == Verdict::Reproduced,
+        verdict,
+        intervals,
     })
 }
 

@@ -1,6 +1,9 @@
 //! The paper's experiments as data: every condition with the paper's figure
-//! for it, every claim with its pass rule. The paper's numbers live here and
-//! nowhere else; the report quotes them from here. A new condition is one
+//! for it, every claim with its test and the paper's numbers it is judged
+//! against (by the one rule of [`super::verdict`]). The paper's numbers live
+//! here and nowhere else; the report quotes them from here. Where the paper
+//! states a claim in words only, the number it is judged against is stated
+//! here, with the reason beside it. A new condition is one
 //! line (and, for a new experiment, a function that makes its data and
 //! policies: see [`super`]).
 
@@ -70,15 +73,19 @@ const REPLAY: ExperimentSpec = ExperimentSpec {
         measured("unit1_on_unit2_adapter", "FR3 unit 1 → unit 2: Δp + adapter", Words("much lower than commands"), Show::Mm).bar("unit 1→2 Δp + adapter", SPACE),
     ],
     claims: &[
+        // The paper states the ratio in words ("≈ 7×"), beside ranges.
         ClaimSpec::new(
             "UR5 trajectories replay on the FR3 far better as Δp + adapter than as commands",
-            "commands' error ≥ {min} × the adapter's (paper: ≈ {paper}×)",
-            Test::Ratio { num: "ur5_on_fr3_commands", den: "ur5_on_fr3_adapter", min: 3.0 },
+            "commands' / the adapter's mean error ≥ √ of the paper's ≈ {paper}× ({needed:.1}×), 95 % interval above 1",
+            Test::Ratio { num: "ur5_on_fr3_commands", den: "ur5_on_fr3_adapter" },
         ).paper(Paper::Stated(7.0)),
+        // Unit 2 / unit 1 from the figures (32.6 / 6.3 mm); the adapter's
+        // error on unit 2 is "much lower" in words only: judged against 4×,
+        // whose square root is the 2× this table asked before the one rule.
         ClaimSpec::new(
             "commands from unit 1 track worse on unit 2; Δp + adapter much better",
-            "unit-2 command error ≥ {min} × unit-1's (paper {paper:.1}×) and ≥ {min} × the adapter's",
-            Test::Worse { worse: "unit1_on_unit2_commands", than: "unit1_on_unit1_commands", adapter: "unit1_on_unit2_adapter", min: 2.0 },
+            "unit-2 / unit-1 command error ≥ √ of the paper's {paper:.1}× ({needed:.1}×) and unit-2 command / adapter error ≥ √{much} ({needed2}×), 95 % intervals above 1",
+            Test::Worse { worse: "unit1_on_unit2_commands", than: "unit1_on_unit1_commands", adapter: "unit1_on_unit2_adapter", much: 4.0 },
         ),
     ],
     success_plot: false,
@@ -95,9 +102,9 @@ const CALIB_TRAJ: ExperimentSpec = ExperimentSpec {
     ],
     claims: &[ClaimSpec::new(
         "the random calibration motion gives the lowest replay error (random < circle < square)",
-        "random < circle and random < square",
+        "circle / random error ≥ √ of the paper's {paper:.1}× ({needed:.1}×) and square / random ≥ √ of its {paper2:.1}× ({needed2:.1}×), 95 % intervals above 1",
         Test::Lowest { best: "random", others: &["circle", "square"] },
-    ).paper(Paper::None)],
+    )],
     success_plot: false,
 };
 
@@ -114,14 +121,15 @@ const COTRAIN: ExperimentSpec = ExperimentSpec {
     claims: &[
         ClaimSpec::new(
             "SPACE co-training beats command co-training (+{paper} % average)",
-            "average gap ≥ {half} pp",
+            "gap pooled over the tasks ≥ {half} pp, 95 % interval above 0",
             Test::Gap { space: "{t}_space", base: "{t}_command" },
         ).paper(Paper::Of("average")).averaged(),
+        // "Above" in words only: judged against 0 pp (a plain ordering).
         ClaimSpec::new(
             "SPACE co-training is above FR3-only training",
-            "average SPACE co-train > average FR3-only",
-            Test::Above { a: "{t}_space", b: "{t}_fr3_only" },
-        ).paper(Paper::None).averaged(),
+            "SPACE co-train − FR3-only pooled over the tasks: 95 % interval above 0 pp",
+            Test::Gap { space: "{t}_space", base: "{t}_fr3_only" },
+        ).paper(Paper::Stated(0.0)).averaged(),
     ],
     success_plot: true,
 };
@@ -163,7 +171,7 @@ const UNIT: ExperimentSpec = ExperimentSpec {
     claims: &[
         ClaimSpec::new(
             "a command policy collapses on another unit of the same robot",
-            "unit-1 − unit-2 command success ≥ {half} pp (½ of the paper's {paper})",
+            "unit-1 − unit-2 command success ≥ {half} pp (½ of the paper's {paper}), 95 % interval above 0",
             Test::Drop { from: "unit1_command", to: "unit2_command" },
         ),
         ClaimSpec::gap("SPACE holds on unit 2", "unit2_space", "unit2_command"),
@@ -195,19 +203,22 @@ const RATE: ExperimentSpec = ExperimentSpec {
         roll("hz30_space", "30 Hz: SPACE", KeptWithCompletion(8.1), Delta, Adapter, U1.rate(30.0), "rate30-space").show(Show::RateAndCompletion).bar("30 Hz SPACE", SPACE),
     ],
     claims: &[
+        // "Success kept" in words only: a loss of up to 15 pp is tolerated.
         ClaimSpec::new(
             "SPACE keeps its success at 30 Hz",
-            "30 Hz SPACE ≥ 15 Hz SPACE − {tolerance} pp",
+            "30 Hz − 15 Hz SPACE success: 95 % interval above −{tolerance} pp",
             Test::Kept { from: "hz15_space", to: "hz30_space", tolerance: 15.0 },
         ).paper(Paper::None),
+        // The paper's ratio of its median completions (12.4 / 8.1 s);
+        // simulated: the ratio of the mean completions of the successes.
         ClaimSpec::new(
             "SPACE finishes faster at 30 Hz ({hz15_space} s → {hz30_space} s)",
-            "median completion at 30 Hz ≤ {factor} × at 15 Hz",
-            Test::Faster { from: "hz15_space", to: "hz30_space", factor: 0.85 },
-        ).paper(Paper::None),
+            "15 Hz / 30 Hz mean completion ≥ √ of the paper's {paper:.2}× ({needed:.2}×), 95 % interval above 1",
+            Test::Faster { from: "hz15_space", to: "hz30_space" },
+        ),
         ClaimSpec::new(
             "commands lose success at 30 Hz (−{paper} %)",
-            "15 Hz − 30 Hz command success ≥ {half} pp",
+            "15 Hz − 30 Hz command success ≥ {half} pp, 95 % interval above 0",
             Test::Drop { from: "hz15_command", to: "hz30_command" },
         ),
     ],
@@ -225,11 +236,12 @@ const PAYLOAD: ExperimentSpec = ExperimentSpec {
     ],
     claims: &[
         ClaimSpec::gap("SPACE handles a 530 g payload, commands do not", "space", "command"),
+        // "Rises" in words only: judged against 0 mm.
         ClaimSpec::new(
             "the adapter's z bias rises after the grasp",
-            "mean b_z 1–3 s after the grasp − in the 0.5 s before > 0",
+            "mean over the rollouts of b_z 1–3 s after the grasp − in the 0.5 s before: 95 % interval above 0 mm",
             Test::Positive { of: "bias_z_rise_mm" },
-        ).paper(Paper::None),
+        ).paper(Paper::Stated(0.0)),
     ],
     success_plot: true,
 };
@@ -259,11 +271,15 @@ const RAW: ExperimentSpec = ExperimentSpec {
         roll("raw", "Δp raw", Success(0.0), Delta, Raw, U1, "unit1-raw").bar("Δp raw", BASELINE),
         roll("space", "Δp + adapter", NONE, Delta, Adapter, U1, "unit1-space").bar("Δp + adapter", SPACE),
     ],
+    // The paper gives raw 0 % but no adapter figure in this setting (unit 1,
+    // 15 Hz): the gap is judged against 60 pp, whose half is the 30 pp this
+    // table asked before the one rule (the paper's Δp + adapter reaches
+    // 92–100 % on pnp-box elsewhere, so 60 pp understates its gap).
     claims: &[ClaimSpec::new(
         "a Δp policy without the adapter fails (under-reach)",
-        "raw success ≤ {max} % and ≥ {min} pp below the adapter's",
-        Test::Fails { raw: "raw", adapter: "space", max: 20.0, min: 30.0 },
-    ).paper(Paper::None)],
+        "adapter − raw success ≥ ½ × {paper} pp ({half:.0} pp), 95 % interval above 0",
+        Test::Gap { space: "space", base: "raw" },
+    ).paper(Paper::Stated(60.0))],
     success_plot: true,
 };
 
@@ -282,9 +298,9 @@ const ABLATION: ExperimentSpec = ExperimentSpec {
         ClaimSpec::gap("offline + online beats online only", "offline_online", "online_only"),
         ClaimSpec::new(
             "online continuous is better than online only",
-            "continuous > online only",
-            Test::Above { a: "online_continuous", b: "online_only" },
-        ).paper(Paper::None),
+            "continuous − online only ≥ ½ × the paper's gap ({half:.0} pp), 95 % interval above 0",
+            Test::Gap { space: "online_continuous", base: "online_only" },
+        ),
     ],
     success_plot: true,
 };
@@ -303,9 +319,9 @@ const ALTERNATIVES: ExperimentSpec = ExperimentSpec {
         ClaimSpec::gap("the adapter beats delta accumulation", "adapter", "accumulate"),
         ClaimSpec::new(
             "the adapter tracks best ({adapter} vs {gain_tuned} vs {accumulate} mm)",
-            "adapter error < gain tuning's and < accumulation's",
+            "gain tuning's / the adapter's error ≥ √ of the paper's {paper:.2}× ({needed:.2}×) and accumulation's ≥ √ of its {paper2:.2}× ({needed2:.2}×), 95 % intervals above 1",
             Test::Lowest { best: "adapter", others: &["gain_tuned", "accumulate"] },
-        ).paper(Paper::None),
+        ),
     ],
     success_plot: true,
 };

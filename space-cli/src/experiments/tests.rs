@@ -1,8 +1,8 @@
-//! The table checked against the paper and against itself, and the pass
-//! rules judged on synthetic numbers.
+//! The table checked against the paper and against itself, and every test
+//! judged by the one rule on synthetic numbers.
 
 use super::spec::{
-    paper_number, render_claim, ClaimSpec, How, Measurement, PaperFigure, Reading, Test,
+    paper_numbers, render_claim, ClaimSpec, How, Measurement, PaperFigure, Reading, Test,
 };
 use super::*;
 use crate::results::tests::pooled;
@@ -96,142 +96,200 @@ fn rollout_conditions_name_their_cache_key_and_shared_keys_mean_one_setting() {
     assert_eq!(by_key["unit1-space"].1, "raw");
 }
 
-/// Synthetic (success %, completion s, value) by expanded condition id,
-/// read for one task.
-struct Numbers(BTreeMap<String, (f64, Option<f64>, f64)>, Option<TaskKind>);
+/// A synthetic condition: pooled (successes, trials), the completion times
+/// of its successes (s) and its per-sample values.
+#[derive(Clone, Debug, Default)]
+struct Syn {
+    counts: (usize, usize),
+    completions: Vec<f64>,
+    samples: Vec<f64>,
+}
+
+/// Synthetic conditions by expanded condition id, read for one task.
+struct Numbers(BTreeMap<String, Syn>, Option<TaskKind>);
 
 impl Numbers {
-    fn get(&self, id: &str) -> anyhow::Result<(f64, Option<f64>, f64)> {
+    fn get(&self, id: &str) -> anyhow::Result<&Syn> {
         let id = expand(id, self.1);
         self.0
             .get(&id)
-            .copied()
             .with_context(|| format!("no condition {id}"))
     }
 }
 
 impl Reading for Numbers {
-    fn pct(&self, id: &str) -> anyhow::Result<f64> {
-        Ok(self.get(id)?.0)
+    fn counts(&self, id: &str) -> anyhow::Result<(usize, usize)> {
+        Ok(self.get(id)?.counts)
     }
-    fn completion(&self, id: &str) -> anyhow::Result<Option<f64>> {
-        Ok(self.get(id)?.1)
+    fn completions(&self, id: &str) -> anyhow::Result<Vec<f64>> {
+        Ok(self.get(id)?.completions.clone())
     }
-    fn value(&self, id: &str) -> anyhow::Result<f64> {
-        Ok(self.get(id)?.2)
+    fn samples(&self, id: &str) -> anyhow::Result<Vec<f64>> {
+        Ok(self.get(id)?.samples.clone())
     }
 }
 
-fn numbers(v: &[(&str, f64, Option<f64>, f64)]) -> Numbers {
-    let map = v.iter().map(|&(id, p, c, x)| (id.to_string(), (p, c, x)));
+/// Conditions with counts only.
+fn rates(v: &[(&str, usize, usize)]) -> Numbers {
+    let map = v.iter().map(|&(id, s, n)| {
+        (
+            id.to_string(),
+            Syn {
+                counts: (s, n),
+                ..Default::default()
+            },
+        )
+    });
     Numbers(map.collect(), None)
 }
 
-fn judge(test: Test, n: &Numbers, paper: Option<f64>) -> (String, bool) {
-    test.judge(n, paper).unwrap()
+/// Conditions with samples (and the same values as completion times).
+fn samples(v: &[(&str, &[f64])]) -> Numbers {
+    let map = v.iter().map(|&(id, x)| {
+        (
+            id.to_string(),
+            Syn {
+                counts: (x.len(), x.len()),
+                completions: x.to_vec(),
+                samples: x.to_vec(),
+            },
+        )
+    });
+    Numbers(map.collect(), None)
 }
 
+/// The measured text and the claim's verdict.
+fn judge(test: Test, n: &Numbers, paper: &[f64]) -> (String, Verdict) {
+    let (text, cs) = test.judge(n, paper).unwrap();
+    (text, Verdict::all(cs.iter().map(|c| c.verdict)))
+}
+
+use super::verdict::Verdict::{self, NotReproduced, Reproduced, Undecided};
+
 #[test]
-fn verdict_rules_on_synthetic_numbers() {
-    let n = numbers(&[
-        ("a", 60.0, Some(12.0), 5.0),
-        ("b", 10.0, Some(10.0), 15.0),
-        ("c", 55.0, None, 16.0),
-        ("z", 0.0, None, f64::NAN),
+fn every_test_reaches_every_verdict_on_synthetic_numbers() {
+    // Success counts, pooled: 20/20, 0/20, 1/1, 0/1, 10/20, 17/20.
+    let n = rates(&[
+        ("all", 20, 20),
+        ("none", 0, 20),
+        ("two", 1, 1),
+        ("zero", 0, 1),
+        ("half", 10, 20),
+        ("most", 17, 20),
+        ("fifty", 50, 50),
     ]);
-    let gap = Test::Gap {
-        space: "a",
-        base: "b",
-    };
+    let gap = |space, base| Test::Gap { space, base };
     assert_eq!(
-        judge(gap, &n, Some(92.0)),
-        ("+50 pp (60 % vs 10 %)".into(), true)
+        judge(gap("all", "none"), &n, &[92.0]),
+        ("+100 pp (100 % vs 0 %)".into(), Reproduced)
     );
-    assert!(!judge(gap, &n, Some(101.0)).1, "50 < ½ × 101");
-    assert!(gap.judge(&n, None).is_err(), "a gap needs the paper's");
-    let drop = Test::Drop { from: "a", to: "b" };
-    assert_eq!(judge(drop, &n, Some(80.0)), ("60 % → 10 %".into(), true));
-    assert!(!judge(drop, &n, Some(120.0)).1);
-    let kept = |tolerance| Test::Kept {
-        from: "a",
-        to: "c",
-        tolerance,
-    };
-    assert!(judge(kept(15.0), &n, None).1, "55 ≥ 60 − 15");
-    assert!(!judge(kept(4.0), &n, None).1);
-    let faster = |from, to| Test::Faster {
-        from,
+    assert_eq!(judge(gap("two", "zero"), &n, &[92.0]).1, Undecided);
+    assert_eq!(judge(gap("half", "half"), &n, &[92.0]).1, NotReproduced);
+    assert_eq!(
+        judge(gap("none", "all"), &n, &[0.0]).1,
+        NotReproduced,
+        "the wrong sign"
+    );
+    assert!(
+        gap("all", "none").judge(&n, &[]).is_err(),
+        "a gap needs the paper's"
+    );
+    let drop = |from, to| Test::Drop { from, to };
+    assert_eq!(
+        judge(drop("all", "half"), &n, &[80.0]),
+        ("100 % → 50 %".into(), Reproduced)
+    );
+    assert_eq!(judge(drop("two", "zero"), &n, &[80.0]).1, Undecided);
+    assert_eq!(judge(drop("half", "half"), &n, &[80.0]).1, NotReproduced);
+    let kept = |to| Test::Kept {
+        from: "all",
         to,
-        factor: 0.85,
+        tolerance: 15.0,
     };
-    assert_eq!(
-        judge(faster("a", "b"), &n, None),
-        ("12.0 s → 10.0 s".into(), true)
-    );
-    assert!(!judge(faster("b", "a"), &n, None).1);
-    assert_eq!(
-        judge(faster("a", "c"), &n, None),
-        ("no successes".into(), false)
-    );
-    let fails = |raw, adapter| Test::Fails {
-        raw,
-        adapter,
-        max: 20.0,
-        min: 30.0,
+    let kept_50 = Test::Kept {
+        from: "fifty",
+        to: "fifty",
+        tolerance: 15.0,
     };
+    assert_eq!(judge(kept_50, &n, &[]).1, Reproduced);
+    assert_eq!(judge(kept("all"), &n, &[]).1, Undecided, "20 each: too few");
+    assert_eq!(judge(kept("most"), &n, &[]).1, Undecided, "−15 pp, 20 each");
+    assert_eq!(judge(kept("half"), &n, &[]).1, NotReproduced);
+
+    // Errors and times per sample.
+    let big: &[f64] = &[140.0, 150.0, 160.0, 145.0, 155.0];
+    let small: &[f64] = &[18.0, 20.0, 22.0, 19.0, 21.0];
+    let near: &[f64] = &[19.0, 21.0, 23.0, 20.0, 22.0];
+    let e = samples(&[
+        ("big", big),
+        ("small", small),
+        ("near", near),
+        ("one", &[150.0]),
+        ("empty", &[]),
+    ]);
+    let ratio = |num, den| Test::Ratio { num, den };
     assert_eq!(
-        judge(fails("b", "a"), &n, None),
-        ("10 % vs 60 %".into(), true)
+        judge(ratio("big", "small"), &e, &[7.0]),
+        ("7.5×".into(), Reproduced)
     );
-    assert!(!judge(fails("b", "b"), &n, None).1, "not below the adapter");
-    assert!(!judge(fails("c", "a"), &n, None).1, "55 % is no failure");
-    assert!(judge(Test::Above { a: "a", b: "c" }, &n, None).1);
-    assert!(
-        !judge(Test::Above { a: "a", b: "a" }, &n, None).1,
-        "strictly"
-    );
-    let lowest = Test::Lowest {
-        best: "a",
-        others: &["b", "c"],
-    };
+    assert_eq!(judge(ratio("one", "small"), &e, &[7.0]).1, Undecided);
+    assert_eq!(judge(ratio("near", "small"), &e, &[7.0]).1, NotReproduced);
+    let faster = |from, to| Test::Faster { from, to };
     assert_eq!(
-        judge(lowest, &n, None),
-        ("5.0 / 15.0 / 16.0 mm".into(), true)
+        judge(faster("big", "small"), &e, &[1.53]),
+        ("mean 150.0 s → 20.0 s".into(), Reproduced)
     );
-    assert!(
-        !judge(
-            Test::Lowest {
-                best: "b",
-                others: &["a"]
-            },
-            &n,
-            None
-        )
-        .1
+    assert_eq!(judge(faster("small", "big"), &e, &[1.53]).1, NotReproduced);
+    assert_eq!(
+        judge(faster("big", "empty"), &e, &[1.53]),
+        ("no successes".into(), Undecided)
     );
-    let ratio = Test::Ratio {
-        num: "b",
-        den: "a",
-        min: 3.0,
-    };
-    assert_eq!(judge(ratio, &n, None), ("3.0×".into(), true));
+    let lowest = |best, others| Test::Lowest { best, others };
+    assert_eq!(
+        judge(lowest("small", &["big", "near"]), &e, &[7.0, 1.0]),
+        ("20.0 / 150.0 / 21.0 mm".into(), Undecided),
+        "near / small: 1.05× cannot be told from 1"
+    );
+    assert_eq!(
+        judge(lowest("small", &["big", "near"]), &e, &[7.0, 4.0]).1,
+        NotReproduced
+    );
+    assert_eq!(judge(lowest("small", &["big"]), &e, &[7.0]).1, Reproduced);
     let worse = Test::Worse {
-        worse: "c",
-        than: "a",
-        adapter: "b",
-        min: 2.0,
+        worse: "big",
+        than: "small",
+        adapter: "near",
+        much: 4.0,
     };
     assert_eq!(
-        judge(worse, &n, None),
-        ("3.2× unit 1's, 1.1× the adapter's".into(), false)
+        judge(worse, &e, &[5.2, 4.0]),
+        ("7.5× unit 1's, 7.1× the adapter's".into(), Reproduced)
     );
+    let worse_one = Test::Worse {
+        worse: "one",
+        than: "small",
+        adapter: "near",
+        much: 4.0,
+    };
+    assert_eq!(judge(worse_one, &e, &[5.2, 4.0]).1, Undecided);
+
+    let rise = samples(&[
+        ("up", &[9.0, 10.0, 11.0]),
+        ("down", &[-9.0, -10.0, -11.0]),
+        ("noise", &[-5.0, 10.0]),
+        ("none", &[]),
+    ]);
+    let positive = |of| Test::Positive { of };
     assert_eq!(
-        judge(Test::Positive { of: "a" }, &n, None),
-        ("+5.00 mm".into(), true)
+        judge(positive("up"), &rise, &[0.0]),
+        ("+10.00 mm".into(), Reproduced)
     );
-    assert!(
-        !judge(Test::Positive { of: "z" }, &n, None).1,
-        "NaN is not a rise"
+    assert_eq!(judge(positive("down"), &rise, &[0.0]).1, NotReproduced);
+    assert_eq!(judge(positive("noise"), &rise, &[0.0]).1, Undecided);
+    assert_eq!(
+        judge(positive("none"), &rise, &[0.0]),
+        ("NaN mm".into(), Undecided),
+        "no rise measured is no verdict"
     );
 }
 
@@ -241,7 +299,7 @@ fn rendered(experiment: &str, claim: usize, task: Option<TaskKind>) -> crate::re
     let mut values = BTreeMap::new();
     for c in e.conditions {
         for t in [task, Some(TaskKind::Stack)] {
-            values.insert(expand(c.id, t), (50.0, Some(10.0), 5.0));
+            values.insert(expand(c.id, t), synthetic());
         }
     }
     let figure = |id: &str| e.condition(id).map(|c| c.paper).context("no condition");
@@ -250,51 +308,50 @@ fn rendered(experiment: &str, claim: usize, task: Option<TaskKind>) -> crate::re
     render_claim(&e.claims[claim], task, &Numbers(values, task), &figure).unwrap()
 }
 
+/// The synthetic numbers of every condition in the rendering tests.
+fn synthetic() -> Syn {
+    Syn {
+        counts: (10, 20),
+        completions: vec![10.0, 11.0],
+        samples: vec![5.0, 6.0],
+    }
+}
+
 #[test]
 fn claims_quote_the_papers_numbers_from_the_conditions() {
     let rule = |e, k, t| rendered(e, k, t).rule;
     let claim = |e, k, t| rendered(e, k, t).claim;
+    let gap = |half: &str| {
+        format!("SPACE − baseline ≥ ½ × the paper's gap ({half} pp), 95 % interval above 0")
+    };
     // Gaps from the conditions' figures: 92 − 0, 84 − 18, 96 − 15, 94 − 45.
+    assert_eq!(rule("zero-shot", 0, None), gap("46"));
+    assert_eq!(rule("unit", 1, None), gap("33"));
+    assert_eq!(rule("ablation", 0, None), gap("40"));
+    assert_eq!(rule("alternatives", 1, None), gap("24"));
+    assert_eq!(rule("kp", 0, None), gap("35"));
+    // A gap between two figures with its own words: 30 − 0.
     assert_eq!(
-        rule("zero-shot", 0, None),
-        "SPACE − baseline ≥ ½ × the paper's gap (46 pp)"
-    );
-    assert_eq!(
-        rule("unit", 1, None),
-        "SPACE − baseline ≥ ½ × the paper's gap (33 pp)"
-    );
-    assert_eq!(
-        rule("ablation", 0, None),
-        "SPACE − baseline ≥ ½ × the paper's gap (40 pp)"
-    );
-    assert_eq!(
-        rule("alternatives", 1, None),
-        "SPACE − baseline ≥ ½ × the paper's gap (24 pp)"
-    );
-    assert_eq!(
-        rule("kp", 0, None),
-        "SPACE − baseline ≥ ½ × the paper's gap (35 pp)"
+        rule("ablation", 2, None),
+        "continuous − online only ≥ ½ × the paper's gap (15 pp), 95 % interval above 0"
     );
     // A stated gap, a stated loss, a drop between two figures.
     assert_eq!(
         claim("hand", 0, None),
         "hand-held data helps through SPACE (+50 %)"
     );
-    assert_eq!(
-        rule("hand", 0, None),
-        "SPACE − baseline ≥ ½ × the paper's gap (25 pp)"
-    );
+    assert_eq!(rule("hand", 0, None), gap("25"));
     assert_eq!(
         claim("rate", 2, None),
         "commands lose success at 30 Hz (−48 %)"
     );
     assert_eq!(
         rule("rate", 2, None),
-        "15 Hz − 30 Hz command success ≥ 24 pp"
+        "15 Hz − 30 Hz command success ≥ 24 pp, 95 % interval above 0"
     );
     assert_eq!(
         rule("unit", 0, None),
-        "unit-1 − unit-2 command success ≥ 40 pp (½ of the paper's 80)"
+        "unit-1 − unit-2 command success ≥ 40 pp (½ of the paper's 80), 95 % interval above 0"
     );
     // Figures quoted in words, per task, and ratios of figures.
     assert_eq!(
@@ -302,8 +359,22 @@ fn claims_quote_the_papers_numbers_from_the_conditions() {
         "SPACE finishes faster at 30 Hz (12.4 s → 8.1 s)"
     );
     assert_eq!(
+        rule("rate", 1, None),
+        "15 Hz / 30 Hz mean completion ≥ √ of the paper's 1.53× (1.24×), 95 % interval above 1"
+    );
+    assert_eq!(
         claim("alternatives", 2, None),
         "the adapter tracks best (14.6 vs 29.9 vs 40.1 mm)"
+    );
+    assert_eq!(
+        rule("alternatives", 2, None),
+        "gain tuning's / the adapter's error ≥ √ of the paper's 2.05× (1.43×) and \
+         accumulation's ≥ √ of its 2.75× (1.66×), 95 % intervals above 1"
+    );
+    assert_eq!(
+        rule("calib-traj", 0, None),
+        "circle / random error ≥ √ of the paper's 10.5× (3.2×) and square / random ≥ √ of \
+         its 22.5× (4.7×), 95 % intervals above 1"
     );
     let fleet = |t| claim("many-units", 0, Some(t));
     assert_eq!(
@@ -318,31 +389,61 @@ fn claims_quote_the_papers_numbers_from_the_conditions() {
         claim("cotrain", 0, None),
         "SPACE co-training beats command co-training (+30 % average)"
     );
-    assert_eq!(rule("cotrain", 0, None), "average gap ≥ 15 pp");
+    assert_eq!(
+        rule("cotrain", 0, None),
+        "gap pooled over the tasks ≥ 15 pp, 95 % interval above 0"
+    );
     assert_eq!(
         rule("replay", 0, None),
-        "commands' error ≥ 3 × the adapter's (paper: ≈ 7×)"
+        "commands' / the adapter's mean error ≥ √ of the paper's ≈ 7× (2.6×), 95 % interval above 1"
     );
     assert_eq!(
         rule("replay", 1, None),
-        "unit-2 command error ≥ 2 × unit-1's (paper 5.2×) and ≥ 2 × the adapter's"
+        "unit-2 / unit-1 command error ≥ √ of the paper's 5.2× (2.3×) and unit-2 command / \
+         adapter error ≥ √4 (2×), 95 % intervals above 1"
     );
     assert_eq!(
         rule("raw", 0, None),
-        "raw success ≤ 20 % and ≥ 30 pp below the adapter's"
+        "adapter − raw success ≥ ½ × 60 pp (30 pp), 95 % interval above 0"
     );
     assert_eq!(
-        rule("rate", 1, None),
-        "median completion at 30 Hz ≤ 0.85 × at 15 Hz"
+        rule("rate", 0, None),
+        "30 Hz − 15 Hz SPACE success: 95 % interval above −15 pp"
     );
 }
 
+#[test]
+fn rendered_claims_carry_their_verdict_and_intervals() {
+    // 10/20 vs 10/20: no gap, so half of the paper's 92 pp is ruled out.
+    let c = rendered("zero-shot", 0, None);
+    assert_eq!(c.verdict, Verdict::NotReproduced);
+    assert!(!c.reproduced);
+    assert_eq!(c.intervals.len(), 1);
+    assert_eq!(c.intervals[0].what, "space − command");
+    assert!(c.intervals[0].low < 0.0 && c.intervals[0].high > 0.0);
+    assert_eq!(c.intervals[0].needed, 46.0);
+    // Two samples of 5 and 6 mm each: the ratio 1 cannot reach √10.5 …
+    let c = rendered("calib-traj", 0, None);
+    assert_eq!(c.intervals.len(), 2);
+    assert_eq!(c.verdict, Verdict::NotReproduced, "{c:?}");
+    // … and "kept" holds only within the interval: 10/20 vs 10/20 is
+    // within −15 pp at the point but not across the interval.
+    let c = rendered("rate", 0, None);
+    assert_eq!(c.verdict, Verdict::Undecided, "{c:?}");
+    assert_eq!(c.intervals[0].needed, -15.0);
+    // The verdict and the intervals go to results.json.
+    let json = serde_json::to_value(&c).unwrap();
+    assert_eq!(json["verdict"], "undecided");
+    assert_eq!(json["reproduced"], false);
+    assert!(json["intervals"][0]["low"].is_number());
+}
 #[test]
 fn no_paper_number_is_written_into_a_claim_outside_the_table() {
     // Numbers a template may spell out: the protocol's own (units 1 and 2,
     // 15 and 30 Hz, Kp × 0.5 / 1.5, 530 g, b_z 1–3 s and 0.5 s, > 0);
     // everything the paper measured comes from a placeholder.
-    let allowed = ["0", "0.5", "1", "1.5", "2", "3", "15", "30", "530"];
+    // The rule's own: 95 % intervals, ½ and √ of the paper's size.
+    let allowed = ["0", "0.5", "1", "1.5", "2", "3", "15", "30", "95", "530"];
     for e in &TABLE {
         for c in e.claims {
             for text in [c.claim, c.rule] {
@@ -387,9 +488,9 @@ fn every_claim_renders_for_every_task_of_the_full_preset() {
                 let mut values = BTreeMap::new();
                 for c in e.conditions {
                     for &t in &tasks {
-                        values.insert(expand(c.id, Some(t)), (50.0, Some(10.0), 5.0));
+                        values.insert(expand(c.id, Some(t)), synthetic());
                     }
-                    values.insert(c.id.to_string(), (50.0, Some(10.0), 5.0));
+                    values.insert(c.id.to_string(), synthetic());
                 }
                 let task = if claim.over == spec::Over::Average {
                     None
@@ -431,13 +532,27 @@ fn paper_figures_print_as_the_paper_states_them() {
 fn a_claim_without_its_papers_number_is_an_error_not_a_verdict() {
     let claim = ClaimSpec::gap("x", "a", "b");
     let figure = |_: &str| Ok(PaperFigure::None);
-    assert!(paper_number(&claim, None, &figure).is_err());
+    assert!(paper_numbers(&claim, None, &figure).is_err());
     let per_task = claim.paper(spec::Paper::PerTask(&[(TaskKind::Stack, 10.0)]));
     assert_eq!(
-        paper_number(&per_task, Some(TaskKind::Stack), &figure).unwrap(),
-        Some(10.0)
+        paper_numbers(&per_task, Some(TaskKind::Stack), &figure).unwrap(),
+        [10.0]
     );
-    assert!(paper_number(&per_task, Some(TaskKind::Sweep), &figure).is_err());
+    assert!(paper_numbers(&per_task, Some(TaskKind::Sweep), &figure).is_err());
+    // An ordering takes one number per comparison; a stated one serves all.
+    let lowest = ClaimSpec::new(
+        "x",
+        "y",
+        Test::Lowest {
+            best: "a",
+            others: &["b", "c"],
+        },
+    );
+    assert!(paper_numbers(&lowest, None, &figure).is_err());
+    assert_eq!(
+        paper_numbers(&lowest.paper(spec::Paper::Stated(1.0)), None, &figure).unwrap(),
+        [1.0, 1.0]
+    );
 }
 
 #[test]
@@ -445,6 +560,7 @@ fn rows_show_the_simulated_figure_as_the_condition_asks() {
     let m = Measurement {
         rate: Some(pooled(1, 2, Some(7.3))),
         value: Some(-12.4),
+        samples: vec![],
     };
     assert!(m
         .show(spec::Show::RateAndCompletion)
