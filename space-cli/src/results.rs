@@ -24,6 +24,7 @@ pub struct Row {
 /// One claim of the paper and its verdict in simulation, under the one
 /// rule of [`crate::experiments::verdict`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "ClaimRecord")]
 pub struct Claim {
     /// The claim, in words.
     pub claim: String,
@@ -35,12 +36,42 @@ pub struct Claim {
     /// "not reproduced" and "undecided at this size").
     pub reproduced: bool,
     /// The verdict: reproduced, not reproduced, or undecided at this size
-    /// (files written before it existed read as undecided).
-    #[serde(default)]
+    /// (a file written before it existed reads it from `reproduced`).
     pub verdict: Verdict,
-    /// Its comparisons, each with its 95 % interval and verdict.
-    #[serde(default)]
+    /// Its comparisons, each with its 95 % interval and verdict (none in a
+    /// file written before they existed).
     pub intervals: Vec<Comparison>,
+}
+
+/// A [`Claim`] as read back, from before the verdict existed or after.
+#[derive(Deserialize)]
+struct ClaimRecord {
+    claim: String,
+    rule: String,
+    measured: String,
+    reproduced: bool,
+    #[serde(default)]
+    verdict: Option<Verdict>,
+    #[serde(default)]
+    intervals: Vec<Comparison>,
+}
+
+impl From<ClaimRecord> for Claim {
+    fn from(c: ClaimRecord) -> Self {
+        let old = if c.reproduced {
+            Verdict::Reproduced
+        } else {
+            Verdict::NotReproduced
+        };
+        Self {
+            claim: c.claim,
+            rule: c.rule,
+            measured: c.measured,
+            reproduced: c.reproduced,
+            verdict: c.verdict.unwrap_or(old),
+            intervals: c.intervals,
+        }
+    }
 }
 
 impl Claim {
@@ -252,5 +283,34 @@ pub(crate) mod tests {
         assert_eq!(pooled(0, 2, None).show_completion(), "-");
         assert!(mean(std::iter::empty()).is_nan());
         assert_eq!(mean([1.0, 2.0].into_iter()), 1.5);
+    }
+
+    #[test]
+    fn claims_read_back_with_their_verdict_and_old_files_from_reproduced() {
+        let old = r#"{"claim": "c", "rule": "r", "measured": "m", "reproduced": true}"#;
+        let c: Claim = serde_json::from_str(old).unwrap();
+        assert_eq!(c.verdict, Verdict::Reproduced);
+        assert!(c.intervals.is_empty());
+        let now = Claim {
+            reproduced: false,
+            verdict: Verdict::Undecided,
+            ..c
+        };
+        let text = serde_json::to_string(&now).unwrap();
+        assert!(text.contains(r#""verdict":"undecided""#), "{text}");
+        let back: Claim = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, now);
+        let claims = [
+            back.clone(),
+            Claim {
+                verdict: Verdict::Reproduced,
+                ..back
+            },
+        ];
+        assert_eq!(tally(&claims), (1, 1, 2));
+        assert_eq!(
+            show_tally(&claims),
+            "1 of 2 reproduced, 1 undecided at this size"
+        );
     }
 }
