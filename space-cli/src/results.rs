@@ -4,6 +4,7 @@
 //! `report.md` is rendered from these alone ([`crate::report`]).
 
 use crate::engine::{EvalOutcome, Shard};
+use crate::experiments::verdict::{Comparison, Verdict};
 use crate::preset::Preset;
 use serde::{Deserialize, Serialize};
 use space_sim::tasks::rollout::SuccessRate;
@@ -20,17 +21,89 @@ pub struct Row {
     pub sim: String,
 }
 
-/// One claim of the paper and its verdict in simulation.
+/// One claim of the paper and its verdict in simulation, under the one
+/// rule of [`crate::experiments::verdict`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "ClaimRecord")]
 pub struct Claim {
     /// The claim, in words.
     pub claim: String,
-    /// The rule the verdict follows.
+    /// The rule the verdict follows, with this claim's numbers.
     pub rule: String,
     /// What the simulation measured, in the rule's terms.
     pub measured: String,
-    /// Whether the rule holds.
+    /// Whether it reproduced: `verdict` is `reproduced` (false for both
+    /// "not reproduced" and "undecided at this size").
     pub reproduced: bool,
+    /// The verdict: reproduced, not reproduced, or undecided at this size
+    /// (a file written before it existed reads it from `reproduced`).
+    pub verdict: Verdict,
+    /// Its comparisons, each with its 95 % interval and verdict (none in a
+    /// file written before they existed).
+    pub intervals: Vec<Comparison>,
+}
+
+/// A [`Claim`] as read back, from before the verdict existed or after.
+#[derive(Deserialize)]
+struct ClaimRecord {
+    claim: String,
+    rule: String,
+    measured: String,
+    reproduced: bool,
+    #[serde(default)]
+    verdict: Option<Verdict>,
+    #[serde(default)]
+    intervals: Vec<Comparison>,
+}
+
+impl From<ClaimRecord> for Claim {
+    fn from(c: ClaimRecord) -> Self {
+        let old = if c.reproduced {
+            Verdict::Reproduced
+        } else {
+            Verdict::NotReproduced
+        };
+        Self {
+            claim: c.claim,
+            rule: c.rule,
+            measured: c.measured,
+            reproduced: c.reproduced,
+            verdict: c.verdict.unwrap_or(old),
+            intervals: c.intervals,
+        }
+    }
+}
+
+impl Claim {
+    /// Every comparison's interval, `; `-separated (`-` for none).
+    pub fn show_intervals(&self) -> String {
+        if self.intervals.is_empty() {
+            return "-".into();
+        }
+        self.intervals
+            .iter()
+            .map(Comparison::show)
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// The verdict counts of `claims`: `(reproduced, undecided, all)`.
+pub fn tally<'a>(claims: impl IntoIterator<Item = &'a Claim>) -> (usize, usize, usize) {
+    claims.into_iter().fold((0, 0, 0), |(ok, open, n), c| {
+        (
+            ok + usize::from(c.verdict == Verdict::Reproduced),
+            open + usize::from(c.verdict == Verdict::Undecided),
+            n + 1,
+        )
+    })
+}
+
+/// `N of M reproduced, K undecided at this size`, as the report and the
+/// summary print it.
+pub fn show_tally<'a>(claims: impl IntoIterator<Item = &'a Claim>) -> String {
+    let (ok, open, n) = tally(claims);
+    format!("{ok} of {n} reproduced, {open} undecided at this size")
 }
 
 /// One experiment's results.
@@ -210,5 +283,34 @@ pub(crate) mod tests {
         assert_eq!(pooled(0, 2, None).show_completion(), "-");
         assert!(mean(std::iter::empty()).is_nan());
         assert_eq!(mean([1.0, 2.0].into_iter()), 1.5);
+    }
+
+    #[test]
+    fn claims_read_back_with_their_verdict_and_old_files_from_reproduced() {
+        let old = r#"{"claim": "c", "rule": "r", "measured": "m", "reproduced": true}"#;
+        let c: Claim = serde_json::from_str(old).unwrap();
+        assert_eq!(c.verdict, Verdict::Reproduced);
+        assert!(c.intervals.is_empty());
+        let now = Claim {
+            reproduced: false,
+            verdict: Verdict::Undecided,
+            ..c
+        };
+        let text = serde_json::to_string(&now).unwrap();
+        assert!(text.contains(r#""verdict":"undecided""#), "{text}");
+        let back: Claim = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, now);
+        let claims = [
+            back.clone(),
+            Claim {
+                verdict: Verdict::Reproduced,
+                ..back
+            },
+        ];
+        assert_eq!(tally(&claims), (1, 1, 2));
+        assert_eq!(
+            show_tally(&claims),
+            "1 of 2 reproduced, 1 undecided at this size"
+        );
     }
 }
