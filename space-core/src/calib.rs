@@ -10,10 +10,13 @@
 //! direction too), and the orientation is kept within a cone around the
 //! trajectory's start orientation the same way.
 //!
-//! The ablation variants draw a circle or a square (one closed loop per
-//! trajectory, in a random plane for the linear part and an independent
-//! random plane for the angular part), scaled by a factor drawn from
-//! U[0.2, 4.0].
+//! The ablation variants draw a circle or a square as the paper does: one
+//! closed planar loop per trajectory in the base's horizontal plane (x–y,
+//! through the trajectory's start; z and the orientation held), scaled by a
+//! factor drawn from U[0.2, 4.0] (at scale 1 a loop of K steps moves the
+//! random motion's mid step size, 6 mm, per step), nothing else changed.
+//! They excite the linear x and y directions only: that is what the
+//! calibration-trajectory ablation measures.
 //!
 //! All randomness comes from the `Rng` the caller passes: same seed, same
 //! commands, bit for bit.
@@ -21,7 +24,7 @@
 use crate::adapter::LeastSquares;
 use crate::interfaces::Arm;
 use crate::{Error, Pose, RangeSpec, Result, Vec6};
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -34,9 +37,11 @@ pub enum CalibPattern {
     /// The paper's random scripted policy (default).
     #[default]
     Random,
-    /// A circle per trajectory (ablation).
+    /// A circle per trajectory in the base's horizontal plane, no rotation
+    /// (ablation).
     Circle,
-    /// A square per trajectory (ablation).
+    /// A square per trajectory in the base's horizontal plane, no rotation
+    /// (ablation).
     Square,
 }
 
@@ -119,7 +124,8 @@ pub struct CalibParams {
     pub redirect_every: usize,
     /// Share of the previous direction kept at an update. Default 0.7.
     pub keep: f64,
-    /// Scale range of the circle and square variants. Default [0.2, 4.0].
+    /// Scale range of the circle and square variants (dimensionless: 1 is a
+    /// loop of `steps` steps of the mid linear step size). Default [0.2, 4.0].
     pub shape_scale: [f64; 2],
     /// Largest orientation deviation from each trajectory's start, rad. Default 0.6.
     pub max_tilt: f64,
@@ -249,18 +255,18 @@ fn uniform<R: Rng + ?Sized>(rng: &mut R, r: [f64; 2]) -> f64 {
     }
 }
 
-fn random_rotation<R: Rng + ?Sized>(rng: &mut R) -> Rotation3<f64> {
-    // Uniform random rotation from a normalised 4-D Gaussian.
-    let q = nalgebra::Quaternion::new(
-        StandardNormal.sample(rng),
-        StandardNormal.sample(rng),
-        StandardNormal.sample(rng),
-        StandardNormal.sample(rng),
-    );
-    nalgebra::UnitQuaternion::new_normalize(q).to_rotation_matrix()
+/// Draw and discard `n` standard normals. Earlier versions drew the circle's
+/// and square's planes (two random rotations, 8 normals) for every pattern
+/// at the start of a trajectory; the draws are kept so that a seed gives
+/// the same random motion as before.
+fn skip_normals<R: Rng + ?Sized>(rng: &mut R, n: usize) {
+    for _ in 0..n {
+        let _: f64 = StandardNormal.sample(rng);
+    }
 }
 
-/// Point on a unit closed curve at phase `s ∈ [0, 1]`, in its own XY plane.
+/// Point on a unit closed curve at phase `s ∈ [0, 1]`, in the base's
+/// horizontal (x–y) plane, starting at the origin.
 fn shape_point(pattern: CalibPattern, s: f64) -> Vector3<f64> {
     match pattern {
         CalibPattern::Circle | CalibPattern::Random => {
@@ -290,11 +296,9 @@ pub struct CalibrationMotion {
     start: Pose,
     step: usize,
     direction: Vec6,
-    // shape variants
-    lin_plane: Rotation3<f64>,
-    ang_plane: Rotation3<f64>,
+    // shape variants: the scale drawn, and the loop's size, m per unit shape
+    scale: f64,
     lin_size: f64,
-    ang_size: f64,
 }
 
 impl CalibrationMotion {
@@ -306,9 +310,10 @@ impl CalibrationMotion {
             .workspace
             .unwrap_or_else(|| WorkspaceBox::around(start.position, Vector3::repeat(0.15)));
         let scale = uniform(rng, p.shape_scale);
+        let direction = gaussian6(rng);
+        skip_normals(rng, 8);
         // Shape size chosen so that a scale-1 loop has the mid random step per tick.
         let mid_lin = 0.5 * (p.lin_step[0] + p.lin_step[1]);
-        let mid_ang = 0.5 * (p.ang_step[0] + p.ang_step[1]);
         let perimeter = match p.pattern {
             CalibPattern::Square => 4.0,
             _ => 2.0 * PI,
@@ -319,12 +324,17 @@ impl CalibrationMotion {
             workspace,
             start,
             step: 0,
-            direction: gaussian6(rng),
-            lin_plane: random_rotation(rng),
-            ang_plane: random_rotation(rng),
+            direction,
+            scale,
             lin_size: scale * mid_lin * k / perimeter,
-            ang_size: scale * mid_ang * k / perimeter,
         }
+    }
+
+    /// The scale factor this trajectory drew from
+    /// [`CalibParams::shape_scale`] (dimensionless; the circle and square
+    /// use it, the random motion draws it and ignores it).
+    pub fn shape_scale(&self) -> f64 {
+        self.scale
     }
 
     /// The next Cartesian delta command `[lin (m); rotvec (rad)]` (base frame)
@@ -354,13 +364,9 @@ impl CalibrationMotion {
                 let k = p.steps as f64;
                 let s0 = self.step as f64 / k;
                 let s1 = (self.step + 1) as f64 / k;
-                let dl = self.lin_plane
-                    * (shape_point(p.pattern, s1) - shape_point(p.pattern, s0))
-                    * self.lin_size;
-                let da = self.ang_plane
-                    * (shape_point(p.pattern, s1) - shape_point(p.pattern, s0))
-                    * self.ang_size;
-                Vec6::new(dl.x, dl.y, dl.z, da.x, da.y, da.z)
+                // In the base's x–y plane; z and the orientation held.
+                let dl = (shape_point(p.pattern, s1) - shape_point(p.pattern, s0)) * self.lin_size;
+                Vec6::new(dl.x, dl.y, 0.0, 0.0, 0.0, 0.0)
             }
         };
         // Workspace box: mirror components that would leave it.
@@ -675,6 +681,50 @@ mod tests {
             let hi = perimeters.iter().cloned().fold(0.0, f64::max);
             assert!((0.2 * 0.3 * 0.99..0.3).contains(&lo), "{lo}");
             assert!(hi <= 4.0 * 0.3 + 1e-9 && hi > 3.0 * 0.3, "{hi}");
+        }
+    }
+
+    #[test]
+    fn shapes_lie_in_the_base_horizontal_plane_at_scales_covering_the_range() {
+        for pattern in [CalibPattern::Circle, CalibPattern::Square] {
+            let params = CalibParams {
+                pattern,
+                ..Default::default()
+            }
+            .check()
+            .unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(6);
+            let mut scales = Vec::new();
+            for _ in 0..200 {
+                // A perfect arm (pose += command): every sample of the
+                // trajectory at the start's height and orientation.
+                let s = start();
+                let mut pose = s;
+                let mut m = CalibrationMotion::new(&params, pose, &mut rng);
+                scales.push(m.shape_scale());
+                for _ in 0..params.get().steps {
+                    let u = m.next_command(&pose, &mut rng);
+                    assert_eq!(u.fixed_rows::<4>(2).norm(), 0.0, "{pattern:?}: {u}");
+                    pose = pose.apply_delta(&crate::CartesianDelta::new(
+                        u.fixed_rows::<3>(0).into(),
+                        u.fixed_rows::<3>(3).into(),
+                    ));
+                    assert!(
+                        (pose.position.z - s.position.z).abs() < 1e-12,
+                        "{pattern:?}: z {} vs {}",
+                        pose.position.z,
+                        s.position.z
+                    );
+                    let q = (pose.rotation.coords - s.rotation.coords).abs().max();
+                    assert!(q < 1e-12, "{pattern:?}: the orientation moved by {q}");
+                }
+            }
+            // The scales are U[0.2, 4.0]: inside it, and 200 draws reach
+            // within 0.1 of either end (a miss has probability < 1e-2).
+            let lo = scales.iter().cloned().fold(f64::MAX, f64::min);
+            let hi = scales.iter().cloned().fold(0.0, f64::max);
+            assert!((0.2..0.3).contains(&lo), "{pattern:?}: lowest scale {lo}");
+            assert!(hi > 3.9 && hi <= 4.0, "{pattern:?}: highest scale {hi}");
         }
     }
 

@@ -9,6 +9,12 @@
 //!   as the paper (`e = W Δp_obs + b − u`, `W ← W − μ e Δp_obsᵀ`,
 //!   `b ← b − μ e`), or by normalised LMS, or by recursive least squares with
 //!   a forgetting factor ([`UpdateRule`]).
+//! - Offline + RLS (beyond the paper): [`ActionAdapter::from_fit`] with
+//!   [`UpdateRule::Rls`] starts the RLS covariance from the calibration's
+//!   information matrix, so the online update continues the offline fit
+//!   (with λ = 1 it stays the least-squares fit of every pair seen) and
+//!   forgets at a rate set by λ ([`DEFAULT_RLS_FORGETTING`] = 0.99 for
+//!   [`UpdateRule::rls_default`]).
 //! - [`ActionAdapter::reset`] restores `W0, b0` bit for bit.
 //! - Saved: [`AdapterFile`] (`adapter.json`, format 2) holds the adapter
 //!   with `W` row-major and the robot, unit, controller, control rate,
@@ -57,16 +63,32 @@ pub enum UpdateRule {
         eps: f64,
     },
     /// Recursive least squares with exponential forgetting over the augmented
-    /// regressor `[Δp; 1]`. Aggregates information over many rollouts instead
-    /// of forgetting it at LMS's fixed rate.
+    /// regressor `x = [Δp_obs; 1]`, for `Θ = [W b]`: with `e = Θ x − u`,
+    /// `k = P x / (λ + xᵀ P x)`, `Θ ← Θ − e kᵀ`, `P ← (P − k xᵀ P) / λ`.
+    /// Started from a calibration fit ([`ActionAdapter::from_fit`]), `P0` is
+    /// the inverse of the calibration data's information matrix `Σ x xᵀ`
+    /// (regularised by the fit's ridge term, bounded by
+    /// `max_covariance_trace`), so the update continues the offline
+    /// least-squares fit: with λ = 1 it equals the batch fit of the
+    /// calibration pairs and every pair observed since. With λ < 1 an
+    /// observation `n` ticks old weighs `λⁿ` (memory ≈ `1 / (1 − λ)` ticks),
+    /// so it follows a change (a payload, another unit) at a rate set by λ
+    /// instead of LMS's fixed step. [`UpdateRule::rls`] gives the typical
+    /// settings below.
     Rls {
-        /// Forgetting factor λ in (0, 1]; 1 = never forget. Typical: 0.99.
+        /// Forgetting factor λ per update (dimensionless), in (0, 1]; 1 =
+        /// never forget. Default of [`UpdateRule::rls_default`]:
+        /// [`DEFAULT_RLS_FORGETTING`] = 0.99 (memory ≈ 100 ticks, 6.7 s at
+        /// 15 Hz).
         forgetting: f64,
         /// Initial covariance `P0 = c · I` when there is no calibration
-        /// information (identity adapter). Typical: 1.0.
+        /// information (an identity adapter, [`ActionAdapter::new`]), in
+        /// 1 / (m or rad)² for the `W` block (dimensionless for `b`); > 0.
+        /// Default 1.0.
         initial_covariance: f64,
-        /// Upper bound on `trace(P)`: stops covariance wind-up while the arm
-        /// holds still (no excitation). Typical: 1e6.
+        /// Upper bound on `trace(P)`, same units as `initial_covariance`:
+        /// stops covariance wind-up while the arm holds still (no
+        /// excitation), and bounds `P0`; > 0. Default 1e6.
         max_covariance_trace: f64,
     },
 }
@@ -77,14 +99,25 @@ impl Default for UpdateRule {
     }
 }
 
+/// The forgetting factor λ of [`UpdateRule::rls_default`] (dimensionless,
+/// per update): 0.99, a memory of about 100 ticks.
+pub const DEFAULT_RLS_FORGETTING: f64 = 0.99;
+
 impl UpdateRule {
-    /// RLS with the typical settings above and the given forgetting factor.
+    /// RLS with the given forgetting factor (dimensionless, in (0, 1]),
+    /// initial covariance 1.0 and covariance-trace bound 1e6.
     pub fn rls(forgetting: f64) -> Self {
         UpdateRule::Rls {
             forgetting,
             initial_covariance: 1.0,
             max_covariance_trace: 1e6,
         }
+    }
+
+    /// [`UpdateRule::rls`] with [`DEFAULT_RLS_FORGETTING`] (λ = 0.99): the
+    /// update of the "offline calibration + RLS" executor.
+    pub fn rls_default() -> Self {
+        Self::rls(DEFAULT_RLS_FORGETTING)
     }
 }
 
@@ -505,11 +538,25 @@ impl ActionAdapter {
         Self::new(Mat6::identity(), Vec6::zeros(), params)
     }
 
-    /// Start from a calibration fit (RLS starts from the fit's information).
+    /// Start from a calibration fit. RLS starts from the fit's information:
+    /// `P0` is [`CalibrationFit::information_inverse`] (the inverse of the
+    /// calibration pairs' `Σ [Δp;1][Δp;1]ᵀ`, regularised by the fit's ridge
+    /// term), scaled down to `max_covariance_trace` if its trace is larger,
+    /// so the online update continues the least-squares fit as if the
+    /// calibration pairs had been the first observations.
     pub fn from_fit(fit: &CalibrationFit, params: ValidAdapterParams) -> Self {
         let mut a = Self::new(fit.w, fit.b, params);
-        if matches!(params.get().update, UpdateRule::Rls { .. }) {
-            a.p0 = fit.information_inverse;
+        if let UpdateRule::Rls {
+            max_covariance_trace,
+            ..
+        } = params.get().update
+        {
+            let mut p0 = fit.information_inverse;
+            let tr = p0.trace();
+            if tr > max_covariance_trace {
+                p0 *= max_covariance_trace / tr;
+            }
+            a.p0 = p0;
             a.p = a.p0;
         }
         a
