@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 use space_core::calib::{CalibrationData, ValidCalibParams};
 use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
 use space_core::{
-    Action, ActionAdapter, ActionTarget, Arm, Policy, RotationConvention, ValidAdapterParams,
+    Action, ActionAdapter, ActionTarget, AdapterParams, Arm, Policy, RotationConvention,
+    UpdateRule, ValidAdapterParams,
 };
 use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
@@ -158,6 +159,12 @@ pub enum ExecutorKind {
     AdapterOffline,
     /// Online only: W = I, b = 0, LMS online.
     AdapterOnline,
+    /// Offline calibration + RLS: calibrated W0, b0, then recursive least
+    /// squares with forgetting online, its covariance started from the
+    /// calibration's information matrix (beyond the paper). The setting's
+    /// adapter parameters give λ when their update rule is RLS; otherwise
+    /// [`UpdateRule::rls_default`] (λ = 0.99).
+    AdapterRls,
     /// Δp sent as the command (no adapter).
     Raw,
     /// Δp accumulated over the executed chunk.
@@ -173,6 +180,7 @@ impl ExecutorKind {
         "adapter",
         "adapter-offline",
         "adapter-online",
+        "adapter-rls",
         "raw",
         "accumulate",
         "gain-tuned",
@@ -185,6 +193,7 @@ impl ExecutorKind {
             "adapter" => Self::Adapter,
             "adapter-offline" => Self::AdapterOffline,
             "adapter-online" => Self::AdapterOnline,
+            "adapter-rls" => Self::AdapterRls,
             "raw" => Self::Raw,
             "accumulate" => Self::Accumulate,
             "gain-tuned" => Self::GainTuned,
@@ -196,7 +205,9 @@ impl ExecutorKind {
     pub fn mode(self) -> ExecMode {
         match self {
             Self::Command => ExecMode::Command,
-            Self::Adapter | Self::AdapterOffline | Self::AdapterOnline => ExecMode::Adapter,
+            Self::Adapter | Self::AdapterOffline | Self::AdapterOnline | Self::AdapterRls => {
+                ExecMode::Adapter
+            }
             Self::Raw | Self::GainTuned => ExecMode::Raw,
             Self::Accumulate => ExecMode::Accumulate,
         }
@@ -209,6 +220,7 @@ impl ExecutorKind {
             Self::Adapter => "adapter",
             Self::AdapterOffline => "adapter-offline",
             Self::AdapterOnline => "adapter-online",
+            Self::AdapterRls => "adapter-rls",
             Self::Raw => "raw",
             Self::Accumulate => "accumulate",
             Self::GainTuned => "gain-tuned",
@@ -378,12 +390,22 @@ pub const GAIN_GRID_KP: [f64; 4] = [2.0, 4.0, 6.0, 8.0];
 /// See [`GAIN_GRID_KP`].
 pub const GAIN_GRID_KD: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
 
-fn adapter_params(setting: &EvalSetting) -> ValidAdapterParams {
-    let mut p = setting.adapter;
-    if setting.executor == ExecutorKind::AdapterOffline {
-        p = p.frozen();
-    }
-    p
+/// The adapter parameters the setting's executor runs with: frozen for
+/// offline only, RLS for offline + RLS (the setting's own RLS rule, else
+/// [`UpdateRule::rls_default`]).
+fn adapter_params(setting: &EvalSetting) -> Result<ValidAdapterParams> {
+    let p = setting.adapter;
+    Ok(match setting.executor {
+        ExecutorKind::AdapterOffline => p.frozen(),
+        ExecutorKind::AdapterRls if !matches!(p.get().update, UpdateRule::Rls { .. }) => {
+            AdapterParams {
+                update: UpdateRule::rls_default(),
+                ..*p.get()
+            }
+            .check()?
+        }
+        _ => p,
+    })
 }
 
 /// What [`prepare`] makes of a setting before its rollouts: the calibrated
@@ -414,13 +436,17 @@ fn prepare_parts(
     setting: &EvalSetting,
 ) -> Result<(Option<ActionAdapter>, ArmSpec, Option<CalibSummary>)> {
     let task = Task::new(setting.task.clone())?;
-    let params = adapter_params(setting);
+    let params = adapter_params(setting)?;
     match setting.executor {
         ExecutorKind::AdapterOnline => Ok((
             Some(ActionAdapter::identity(params)),
             setting.arm.clone(),
             None,
         )),
+        ExecutorKind::AdapterRls if setting.adapter_file.is_some() => anyhow::bail!(
+            "executor adapter-rls starts RLS from the calibration's information matrix, which \
+             a saved adapter does not hold: leave out --adapter-file to calibrate"
+        ),
         ExecutorKind::Adapter | ExecutorKind::AdapterOffline if setting.adapter_file.is_some() => {
             let path = setting
                 .adapter_file
@@ -436,7 +462,7 @@ fn prepare_parts(
             };
             Ok((Some(adapter), setting.arm.clone(), Some(summary)))
         }
-        ExecutorKind::Adapter | ExecutorKind::AdapterOffline => {
+        ExecutorKind::Adapter | ExecutorKind::AdapterOffline | ExecutorKind::AdapterRls => {
             let mut env = task_env(setting.robot, &task, &setting.arm)?;
             let (adapter, _) = calibrate(&mut env, &setting.calib, params, setting.calib_seed)?;
             let summary = CalibSummary {
@@ -625,4 +651,44 @@ pub fn merge_outcomes(mut parts: Vec<EvalOutcome>) -> Result<EvalOutcome> {
         indices,
         outcomes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn executor_names_round_trip() {
+        for name in ExecutorKind::NAMES {
+            let k: ExecutorKind = name.parse().unwrap();
+            assert_eq!(k.name(), *name);
+            assert_eq!(serde_json::to_value(k).unwrap(), *name);
+        }
+        assert!("adapter-lms".parse::<ExecutorKind>().is_err());
+    }
+
+    #[test]
+    fn offline_rls_runs_rls_with_the_settings_forgetting_or_the_default() {
+        let mut s = crate::experiments::tests::fr3_setting();
+        s.executor = ExecutorKind::AdapterRls;
+        assert_eq!(s.executor.mode(), ExecMode::Adapter);
+        let p = adapter_params(&s).unwrap();
+        assert_eq!(p.get().update, UpdateRule::rls_default());
+        // The other settings are kept.
+        assert_eq!(p.get().limits, s.adapter.get().limits);
+        s.adapter = AdapterParams {
+            update: UpdateRule::rls(0.9),
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        assert_eq!(
+            adapter_params(&s).unwrap().get().update,
+            UpdateRule::rls(0.9)
+        );
+        // A saved adapter holds no calibration information to start RLS from.
+        s.adapter_file = Some("adapter.json".into());
+        let err = prepare(&s).unwrap_err().to_string();
+        assert!(err.contains("adapter-rls"), "{err}");
+    }
 }

@@ -534,10 +534,12 @@ fn choose_executor(args: &EvalArgs, policy: &SimPolicy) -> Result<ExecutorKind> 
         );
     }
     if args.continuous
-        && executor != ExecutorKind::AdapterOnline
-        && executor != ExecutorKind::Adapter
+        && !matches!(
+            executor,
+            ExecutorKind::Adapter | ExecutorKind::AdapterOnline | ExecutorKind::AdapterRls
+        )
     {
-        usage!("--continuous keeps the adapter across rollouts: use it with --executor adapter or adapter-online");
+        usage!("--continuous keeps the adapter across rollouts: use it with --executor adapter, adapter-online or adapter-rls");
     }
     if let Some(p) = &args.adapter {
         if !matches!(

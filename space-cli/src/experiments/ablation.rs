@@ -26,14 +26,20 @@ pub(super) fn raw(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
 
 pub(super) fn ablation(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     let n = r.preset().ablation_rollouts;
-    r.on_unit_policies(
+    let lambda = space_core::adapter::DEFAULT_RLS_FORGETTING;
+    let mut m = r.on_unit_policies(
         spec,
         format!(
             "Unit-1 Δp policy on FR3 unit 2, {n} rollouts each: offline + online (calibrated W0, \
          b0, LMS), offline only (no update), online only (W = I, b = 0, reset per rollout), \
-         online continuous (online only, never reset across the {n} sequential rollouts)."
+         online continuous (online only, never reset across the {n} sequential rollouts). \
+         Beyond the paper: offline + RLS (calibrated W0, b0, then recursive least squares \
+         with forgetting factor λ = {lambda} from the calibration's information matrix, reset \
+         per rollout)."
         ),
-    )
+    )?;
+    m.vars = vec![("lambda", lambda)];
+    Ok(m)
 }
 
 pub(super) fn alternatives(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {

@@ -57,7 +57,9 @@ use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{RecordConfig, Source};
 use space_sim::tasks::{TaskConfig, TaskKind};
 use space_sim::{FaultPlan, HardwareUnit, RobotKind};
-use spec::{expand, fill, render_claim, Fill, How, Measurement, Over, Reading, Trained, Unit};
+use spec::{
+    expand, fill, render_claim, Fill, How, Measurement, Over, Reading, Robot, Trained, Unit,
+};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -217,7 +219,7 @@ impl Runner {
         Ok(Models {
             delta: self.models("unit1-delta", &[delta(&data, false)])?,
             command: self.models("unit1-command", &[command(&data, false)])?,
-            fr3_only: vec![],
+            ..Default::default()
         })
     }
 
@@ -242,15 +244,20 @@ impl Runner {
         else {
             anyhow::bail!("condition {} has no rollouts", c.id);
         };
+        let (robot, unit) = match (deploy.robot, deploy.unit) {
+            (Robot::Fr3, Unit::One) => (RobotKind::Fr3, HardwareUnit::fr3_unit_1()),
+            (Robot::Fr3, Unit::Two) => (RobotKind::Fr3, HardwareUnit::fr3_unit_2()),
+            (Robot::Ur5, Unit::One) => (RobotKind::Ur5, HardwareUnit::ur5_unit_1()),
+            (Robot::Ur5, Unit::Two) => {
+                anyhow::bail!("condition {}: the UR5 has no unit 2", c.id)
+            }
+        };
         let mut s = EvalSetting {
-            robot: RobotKind::Fr3,
+            robot,
             arm: ArmSpec {
                 plant: PlantKind::Rapier,
                 config: SimArmConfig::seeded(self.seed),
-                unit: Some(match deploy.unit {
-                    Unit::One => HardwareUnit::fr3_unit_1(),
-                    Unit::Two => HardwareUnit::fr3_unit_2(),
-                }),
+                unit: Some(unit),
                 ..Default::default()
             },
             task: TaskConfig::new(task),
@@ -433,6 +440,8 @@ pub(crate) struct Models {
     pub(crate) delta: Vec<PathBuf>,
     pub(crate) command: Vec<PathBuf>,
     pub(crate) fr3_only: Vec<PathBuf>,
+    pub(crate) source_only: Vec<PathBuf>,
+    pub(crate) source_only_command: Vec<PathBuf>,
 }
 
 impl Models {
@@ -441,6 +450,8 @@ impl Models {
             Trained::Delta => &self.delta,
             Trained::Command => &self.command,
             Trained::Fr3Only => &self.fr3_only,
+            Trained::SourceOnly => &self.source_only,
+            Trained::SourceOnlyCommand => &self.source_only_command,
         };
         anyhow::ensure!(
             !m.is_empty(),
@@ -567,14 +578,35 @@ impl Reading for Averages<'_> {
     }
 }
 
-/// Δp labels from `data`.
+/// Δp labels from `data`, proprio-masked when `mask`.
 pub(crate) fn delta(data: &Path, mask: bool) -> SourceSpec {
     SourceSpec::new(data, ActionTarget::StateDelta, mask)
 }
 
-/// Command labels from `data`.
+/// Command labels from `data`, proprio-masked when `mask`.
 pub(crate) fn command(data: &Path, mask: bool) -> SourceSpec {
     SourceSpec::new(data, ActionTarget::Command, mask)
+}
+
+/// The proprio masking of every training source recorded on another
+/// embodiment than the FR3 the experiments deploy on (the UR5 data of
+/// `cotrain` and `zero-shot`, the hand-held data of `hand`), whichever
+/// policy it trains and wherever that policy runs (the in-domain controls
+/// on the UR5 included): masked, since the absolute TCP pose (in the
+/// recording robot's base frame, over its own workspace) would otherwise
+/// tell the policy which embodiment it is on. The one place this is set.
+pub(crate) const CROSS_EMBODIMENT_MASK: bool = true;
+
+/// Δp labels from `data` recorded on another embodiment, masked as
+/// [`CROSS_EMBODIMENT_MASK`].
+pub(crate) fn cross_delta(data: &Path) -> SourceSpec {
+    delta(data, CROSS_EMBODIMENT_MASK)
+}
+
+/// Command labels from `data` recorded on another robot, masked as
+/// [`CROSS_EMBODIMENT_MASK`].
+pub(crate) fn cross_command(data: &Path) -> SourceSpec {
+    command(data, CROSS_EMBODIMENT_MASK)
 }
 
 /// Run the experiment's own code.

@@ -128,11 +128,13 @@ pub(super) fn replay(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     m.plots.push(plot.into());
     let trace = replay_trace(r)?;
     let plot = "plots/replay-trace.svg";
+    // One entry per tick of the target arm the trace was replayed on.
+    let hz = target(r, HardwareUnit::fr3_unit_1()).config.control_rate_hz;
     let series = |k: usize| -> Vec<(f64, f64)> {
         trace[k]
             .iter()
             .enumerate()
-            .map(|(t, v)| (t as f64 / 15.0, v * 1e3))
+            .map(|(t, v)| (t as f64 / hz, v * 1e3))
             .collect()
     };
     crate::plot::lines(
@@ -183,7 +185,9 @@ pub(super) fn calib_traj(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
     let n = r.preset().replay_episodes;
     let mut m = Measured::new(format!(
         "{n} teleop episodes from FR3 unit 1 replayed as Δp + adapter on unit 2, the adapter \
-         calibrated with the random (appendix B), circle or square motion (10 × 50 ticks each)."
+         calibrated with the random (appendix B), circle or square motion (10 × 50 ticks each; \
+         the circle and square in the base's horizontal plane, orientation held, scaled by a \
+         factor from U[0.2, 4.0])."
     ));
     let name = "calib-traj.json";
     let cached = r

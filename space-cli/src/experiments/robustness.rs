@@ -4,7 +4,8 @@
 
 use super::{ExperimentSpec, Measured, Runner};
 use crate::results::mean;
-use anyhow::Result;
+use anyhow::{Context, Result};
+use space_sim::tasks::TaskKind;
 
 pub(super) fn rate(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     r.on_unit_policies(
@@ -32,7 +33,15 @@ pub(super) fn payload(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
          > 0.5)."
             .into(),
     )?;
-    let (rise, trace) = bias_around_grasp(m.evals.get("space").map_or(&[][..], |e| e));
+    let space = spec
+        .condition("space")
+        .context("the table has no SPACE payload condition")?;
+    let hz = r
+        .setting(space, TaskKind::PnpBox)?
+        .arm
+        .config
+        .control_rate_hz;
+    let (rise, trace) = bias_around_grasp(m.evals.get("space").map_or(&[][..], |e| e), hz);
     m.set_value("bias_z_rise_mm", rise);
     m.number("bias_z_rise_mm", rise);
     m.number("bias_z_trace_s_mm", &trace);
@@ -48,13 +57,19 @@ pub(super) fn payload(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     Ok(m)
 }
 
+/// Ticks in `s` seconds at `hz`, rounded (at least 1).
+fn ticks(s: f64, hz: f64) -> usize {
+    ((s * hz).round() as usize).max(1)
+}
+
 /// The adapter's b_z around the grasp (the first tick with a gripper
-/// target above 0.5) over the traced rollouts at 15 Hz: the rise, mm (mean
-/// 1–3 s after the grasp − mean in the 0.5 s before), and the mean trace
-/// from 2 s before to 4 s after, `(s from the grasp, mm)`.
-fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (f64, Vec<(f64, f64)>) {
-    let hz = 15.0;
-    let (before, after) = (hz as usize * 2, hz as usize * 4);
+/// target above 0.5) over the traced rollouts, run at `hz` (the deployed
+/// control rate: one trace entry per tick): the rise, mm (mean 1–3 s after
+/// the grasp − mean in the 0.5 s before), and the mean trace from 2 s
+/// before to 4 s after, `(s from the grasp, mm)`.
+fn bias_around_grasp(evals: &[crate::engine::EvalOutcome], hz: f64) -> (f64, Vec<(f64, f64)>) {
+    let (before, after) = (ticks(2.0, hz), ticks(4.0, hz));
+    let (pre_ticks, post_from, post_to) = (ticks(0.5, hz), ticks(1.0, hz), ticks(3.0, hz));
     let mut sum = vec![0.0; before + after];
     let mut cnt = vec![0usize; before + after];
     let (mut pre, mut post) = (vec![], vec![]);
@@ -72,8 +87,8 @@ fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (f64, Vec<(f64, f6
         let bz = |r: std::ops::Range<usize>| {
             mean(o.bias_trace.get(r).unwrap_or(&[]).iter().map(|b| b[2]))
         };
-        pre.push(bz(g.saturating_sub(8)..g));
-        post.push(bz(g + 15..(g + 45).min(o.bias_trace.len())));
+        pre.push(bz(g.saturating_sub(pre_ticks)..g));
+        post.push(bz(g + post_from..(g + post_to).min(o.bias_trace.len())));
     }
     let trace: Vec<(f64, f64)> = (0..before + after)
         .filter(|&k| cnt[k] > 0)
@@ -94,8 +109,56 @@ fn bias_around_grasp(evals: &[crate::engine::EvalOutcome]) -> (f64, Vec<(f64, f6
 mod tests {
     #[test]
     fn no_traced_grasp_gives_no_trace_and_an_undefined_rise() {
-        let (rise, trace) = super::bias_around_grasp(&[]);
+        let (rise, trace) = super::bias_around_grasp(&[], 15.0);
         assert!(rise.is_nan());
         assert!(trace.is_empty());
+    }
+
+    #[test]
+    fn the_bias_windows_follow_the_control_rate() {
+        // 15 Hz: 0.5 s before is 8 ticks (7.5 rounded), 1–3 s after is
+        // ticks 15..45; 30 Hz: 15 ticks and 30..90.
+        let setting = crate::experiments::tests::fr3_setting();
+        let outcome = |hz: f64| {
+            let mut s = setting.clone();
+            s.arm.config.control_rate_hz = hz;
+            let n = (10.0 * hz) as usize;
+            let grasp = (3.0 * hz) as usize;
+            // b_z = 1 mm before the grasp, 3 mm from 1 s after it.
+            let o = space_sim::tasks::rollout::RolloutOutcome {
+                layout: Some(0),
+                seed: 0,
+                success: true,
+                completion_time_s: Some(10.0),
+                ticks: n as u64,
+                end: space_sim::tasks::rollout::RolloutEnd::Success,
+                tracking_error_mm: None,
+                gripper_trace: (0..n).map(|k| if k >= grasp { 1.0 } else { 0.0 }).collect(),
+                bias_trace: (0..n)
+                    .map(|k| {
+                        let bz = if k >= grasp + hz as usize { 3e-3 } else { 1e-3 };
+                        [0.0, 0.0, bz, 0.0, 0.0, 0.0]
+                    })
+                    .collect(),
+                path_trace: vec![],
+                faults: vec![],
+                stale_ticks: 0,
+            };
+            crate::engine::EvalOutcome {
+                setting: s,
+                calibration: None,
+                indices: vec![0],
+                outcomes: vec![o],
+            }
+        };
+        for hz in [15.0, 30.0] {
+            let (rise, trace) = super::bias_around_grasp(&[outcome(hz)], hz);
+            assert!((rise - 2.0).abs() < 1e-9, "{hz} Hz: rise {rise} mm");
+            // The trace spans −2 s to 4 s in ticks of 1 / hz.
+            let (first, last) = (trace[0].0, trace[trace.len() - 1].0);
+            assert!((first + 2.0).abs() < 1e-9, "{hz} Hz: {first}");
+            assert!((last - (4.0 - 1.0 / hz)).abs() < 1e-9, "{hz} Hz: {last}");
+            assert_eq!(trace.len(), (6.0 * hz) as usize);
+        }
     }
 }

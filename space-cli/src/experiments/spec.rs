@@ -119,22 +119,42 @@ pub enum Trained {
     Command,
     /// The Δp policy of the FR3 data alone (co-training's baseline).
     Fr3Only,
+    /// The Δp policy of the cross-robot source's data alone (the UR5 data
+    /// of co-training), masked as in the experiment: the in-domain
+    /// control, deployed on that source's robot.
+    SourceOnly,
+    /// The command policy of the same data: the command baseline's
+    /// in-domain control.
+    SourceOnlyCommand,
 }
 
-/// Which FR3 unit a policy is deployed on.
+/// Which unit of the deployed robot a policy runs on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Unit {
-    /// Unit 1 (where the data was recorded).
+    /// Unit 1 (where the data was recorded; the robot's default unit).
     One,
-    /// Unit 2 (unseen).
+    /// Unit 2 (unseen; the FR3 only).
     Two,
 }
 
-/// How a condition deploys the policy: on the FR3 unit, at the rate and
-/// gains, with the object mass, rollout count and adapter handling given.
+/// The robot a condition deploys its policy on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Robot {
+    /// The FR3 (the paper's target robot).
+    Fr3,
+    /// The UR5 (the cross-robot rows' source robot: their in-domain
+    /// controls).
+    Ur5,
+}
+
+/// How a condition deploys the policy: on the robot and unit, at the rate
+/// and gains, with the object mass, rollout count and adapter handling
+/// given.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Deploy {
-    /// The FR3 unit.
+    /// The robot.
+    pub robot: Robot,
+    /// Its unit.
     pub unit: Unit,
     /// Control rate, Hz.
     pub rate_hz: f64,
@@ -153,6 +173,7 @@ pub struct Deploy {
 impl Deploy {
     /// FR3 unit 1 at 15 Hz with its own gains and the task's object.
     pub const UNIT_1: Self = Self {
+        robot: Robot::Fr3,
         unit: Unit::One,
         rate_hz: 15.0,
         kp_scale: 1.0,
@@ -164,6 +185,11 @@ impl Deploy {
     /// [`Deploy::UNIT_1`] on unit 2.
     pub const UNIT_2: Self = Self {
         unit: Unit::Two,
+        ..Self::UNIT_1
+    };
+    /// [`Deploy::UNIT_1`] on UR5 unit 1 (where the UR5 data was recorded).
+    pub const UR5: Self = Self {
+        robot: Robot::Ur5,
         ..Self::UNIT_1
     };
 

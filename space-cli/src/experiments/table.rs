@@ -8,19 +8,20 @@ use super::spec::PaperFigure::{
     Completion, Gap, GapOverCommands, KeptWithCompletion, Loss, Mm, MmAndSuccess, MmRange, Success,
     Words,
 };
-use super::spec::Trained::{Command as CMD, Delta, Fr3Only};
+use super::spec::Trained::{Command as CMD, Delta, Fr3Only, SourceOnly, SourceOnlyCommand};
 use super::spec::{
     ClaimSpec, Condition, Deploy, ExperimentSpec, Paper, PaperFigure, Show, Test, BASELINE, OTHER,
     SPACE,
 };
 use crate::engine::ExecutorKind::{
-    Accumulate, Adapter, AdapterOffline, AdapterOnline, Command, GainTuned, Raw,
+    Accumulate, Adapter, AdapterOffline, AdapterOnline, AdapterRls, Command, GainTuned, Raw,
 };
 use space_sim::tasks::TaskKind;
 
 const NONE: PaperFigure = PaperFigure::None;
 const U1: Deploy = Deploy::UNIT_1;
 const U2: Deploy = Deploy::UNIT_2;
+const UR5: Deploy = Deploy::UR5;
 const fn roll(
     id: &'static str,
     label: &'static str,
@@ -109,6 +110,8 @@ const COTRAIN: ExperimentSpec = ExperimentSpec {
         roll("{t}_space", "{t}: SPACE co-train", NONE, Delta, Adapter, U1, "cotrain-{t}-space").bar("{t} SPACE co-train", SPACE),
         roll("{t}_command", "{t}: command co-train", NONE, CMD, Command, U1, "cotrain-{t}-command").bar("{t} command co-train", BASELINE),
         roll("{t}_fr3_only", "{t}: FR3-only (SPACE)", NONE, Fr3Only, Adapter, U1, "fr3only-{t}-space").bar("{t} FR3-only", OTHER),
+        roll("{t}_ur5_space", "{t}: in-domain control, UR5-only SPACE on the UR5", NONE, SourceOnly, Adapter, UR5, "ur5only-{t}-space").bar("{t} UR5-only SPACE on UR5", OTHER),
+        roll("{t}_ur5_command", "{t}: in-domain control, UR5-only commands on the UR5", NONE, SourceOnlyCommand, Command, UR5, "ur5only-{t}-command").bar("{t} UR5-only commands on UR5", OTHER),
         measured("average", "average: SPACE − command", Gap(30.0), Show::Pp),
     ],
     claims: &[
@@ -133,6 +136,8 @@ const ZERO_SHOT: ExperimentSpec = ExperimentSpec {
     conditions: &[
         roll("space", "SPACE", Success(92.0), Delta, Adapter, U1, "zeroshot-space").bar("SPACE", SPACE),
         roll("command", "commands", Success(0.0), CMD, Command, U1, "zeroshot-command").bar("commands", BASELINE),
+        roll("ur5_space", "in-domain control: SPACE on the UR5", NONE, Delta, Adapter, UR5, "zeroshot-ur5-space").bar("SPACE on UR5 (control)", OTHER),
+        roll("ur5_command", "in-domain control: commands on the UR5", NONE, CMD, Command, UR5, "zeroshot-ur5-command").bar("commands on UR5 (control)", OTHER),
     ],
     claims: &[ClaimSpec::gap("UR5-only data transfers zero-shot with SPACE, not with commands", "space", "command")],
     success_plot: true,
@@ -276,6 +281,7 @@ const ABLATION: ExperimentSpec = ExperimentSpec {
         roll("offline_only", "offline only", Success(15.0), Delta, AdapterOffline, U2.ablation(), "abl-offline").bar("offline only", OTHER),
         roll("online_only", "online only", Success(0.0), Delta, AdapterOnline, U2.ablation(), "abl-online").bar("online only", OTHER),
         roll("online_continuous", "online continuous", Success(30.0), Delta, AdapterOnline, U2.ablation().continuous(), "abl-continuous").bar("online continuous", OTHER),
+        roll("offline_rls", "beyond the paper: offline + RLS (λ = {lambda})", NONE, Delta, AdapterRls, U2.ablation(), "abl-rls").bar("offline + RLS", OTHER),
     ],
     claims: &[
         ClaimSpec::gap("offline + online beats offline only", "offline_online", "offline_only"),

@@ -6,6 +6,7 @@ use super::spec::{
 };
 use super::*;
 use crate::results::tests::pooled;
+use space_core::ActionTarget;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// An evaluation setting of the table (FR3 unit 1, adapter, pick-and-place).
@@ -457,4 +458,147 @@ fn rows_show_the_simulated_figure_as_the_condition_asks() {
     assert_eq!(m.show(spec::Show::SignedMm).unwrap(), "-12.40 mm");
     assert_eq!(m.show(spec::Show::Pp).unwrap(), "-12 pp");
     assert!(Measurement::value(1.0).show(spec::Show::Rate).is_err());
+}
+
+#[test]
+fn every_cross_robot_row_has_its_in_domain_control_on_the_ur5() {
+    use super::spec::Robot;
+    use crate::engine::ExecutorKind;
+    let dir = tempfile::tempdir().unwrap();
+    let r = Runner::new(dir.path(), Preset::smoke(), 0, Some(1)).unwrap();
+    // (experiment, cross-robot row, its control, the control's policy and executor)
+    let controls = [
+        (
+            "zero-shot",
+            "space",
+            "ur5_space",
+            Trained::Delta,
+            ExecutorKind::Adapter,
+        ),
+        (
+            "zero-shot",
+            "command",
+            "ur5_command",
+            Trained::Command,
+            ExecutorKind::Command,
+        ),
+        (
+            "cotrain",
+            "{t}_space",
+            "{t}_ur5_space",
+            Trained::SourceOnly,
+            ExecutorKind::Adapter,
+        ),
+        (
+            "cotrain",
+            "{t}_command",
+            "{t}_ur5_command",
+            Trained::SourceOnlyCommand,
+            ExecutorKind::Command,
+        ),
+    ];
+    for (e, row, control, policy, executor) in controls {
+        let spec = by_id(e).unwrap();
+        let (row, c) = (
+            spec.condition(row).unwrap(),
+            spec.condition(control).unwrap(),
+        );
+        let How::Rollouts {
+            policy: p,
+            executor: x,
+            deploy,
+            ..
+        } = c.how
+        else {
+            panic!("{e}: {control} has no rollouts");
+        };
+        assert_eq!(
+            (p, x, deploy.robot),
+            (policy, executor, Robot::Ur5),
+            "{e}: {control}"
+        );
+        // Shown in the table and the plot, no paper figure, no claim of its own.
+        assert_eq!(c.paper, PaperFigure::None, "{e}: {control}");
+        assert!(c.bar.is_some(), "{e}: {control} has no bar");
+        assert!(spec
+            .claims
+            .iter()
+            .all(|claim| !claim.conditions().contains(&c.id)));
+        // Deployed on UR5 unit 1 like the row on the FR3: same rate, gains,
+        // rollouts and seeds.
+        let task = if e == "zero-shot" {
+            TaskKind::Sweep
+        } else {
+            TaskKind::Stack
+        };
+        let (on_fr3, on_ur5) = (r.setting(row, task).unwrap(), r.setting(c, task).unwrap());
+        assert_eq!(on_fr3.robot, RobotKind::Fr3);
+        assert_eq!(on_ur5.robot, RobotKind::Ur5);
+        assert_eq!(on_ur5.arm.unit, Some(HardwareUnit::ur5_unit_1()));
+        assert_eq!(
+            on_ur5.arm.config.control_rate_hz,
+            on_fr3.arm.config.control_rate_hz
+        );
+        assert_eq!(
+            (on_ur5.rollouts, on_ur5.seed, on_ur5.calib_seed),
+            (on_fr3.rollouts, on_fr3.seed, on_fr3.calib_seed)
+        );
+    }
+    // The UR5 has one unit.
+    let c = Condition::rollouts(
+        "x",
+        "x",
+        PaperFigure::None,
+        Trained::Delta,
+        crate::engine::ExecutorKind::Adapter,
+        spec::Deploy {
+            unit: Unit::Two,
+            ..spec::Deploy::UR5
+        },
+        "x",
+    );
+    let err = r.setting(&c, TaskKind::Sweep).unwrap_err().to_string();
+    assert!(err.contains("UR5 has no unit 2"), "{err}");
+}
+
+#[test]
+fn every_cross_embodiment_source_is_masked_the_same_way() {
+    let p = Path::new("data.mcap");
+    // Masked: the absolute TCP pose is an embodiment flag.
+    const { assert!(CROSS_EMBODIMENT_MASK) };
+    assert_eq!(cross_delta(p).mask, CROSS_EMBODIMENT_MASK);
+    assert_eq!(cross_command(p).mask, CROSS_EMBODIMENT_MASK);
+    assert_eq!(cross_delta(p).target, ActionTarget::StateDelta);
+    assert_eq!(cross_command(p).target, ActionTarget::Command);
+}
+
+#[test]
+fn the_ablation_has_the_offline_rls_row_beyond_the_paper() {
+    use crate::engine::ExecutorKind;
+    let spec = by_id("ablation").unwrap();
+    let ids: Vec<&str> = spec.conditions.iter().map(|c| c.id).collect();
+    let k = ids.iter().position(|&id| id == "offline_rls").unwrap();
+    assert_eq!(ids[k - 1], "online_continuous", "beside online continuous");
+    let c = &spec.conditions[k];
+    assert_eq!(c.paper, PaperFigure::None);
+    let How::Rollouts {
+        executor, deploy, ..
+    } = c.how
+    else {
+        panic!("offline_rls has no rollouts");
+    };
+    assert_eq!(executor, ExecutorKind::AdapterRls);
+    assert!(
+        !deploy.continuous,
+        "reset per rollout, like offline + online"
+    );
+    assert_eq!(
+        deploy,
+        spec.condition("offline_online")
+            .map(|c| match c.how {
+                How::Rollouts { deploy, .. } => deploy,
+                How::Measured => unreachable!(),
+            })
+            .unwrap()
+    );
 }

@@ -3,7 +3,7 @@
 //! (`hand`), another unit of the same robot (`unit`) and fleet data
 //! (`many-units`).
 
-use super::{command, delta, ExperimentSpec, Measured, Models, Runner};
+use super::{command, cross_command, cross_delta, delta, ExperimentSpec, Measured, Models, Runner};
 use anyhow::Result;
 use space_sim::tasks::record::{Fleet, Source};
 use space_sim::tasks::TaskKind;
@@ -13,8 +13,11 @@ pub(super) fn cotrain(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     let mut m = Measured::new(format!(
         "Per task: {} FR3 + {} UR5 demos. SPACE: Δp from both, balanced 50/50, UR5 proprio \
          masked, deployed through the adapter on FR3 unit 1. Baselines: command co-training \
-         (same data and masking), FR3-only Δp + adapter ({} demos).",
-        p.cotrain_fr3, p.cotrain_ur5, p.cotrain_fr3
+         (same data and masking), FR3-only Δp + adapter ({} demos). In-domain controls: the \
+         same policy types trained on the {} UR5 demos alone (masked as in co-training) and \
+         run on the UR5 (Δp through an adapter calibrated there), so a transfer failure shows \
+         apart from a learner failure.",
+        p.cotrain_fr3, p.cotrain_ur5, p.cotrain_fr3, p.cotrain_ur5
     ));
     m.tasks = p.cotrain_tasks.clone();
     for (k, &task) in p.cotrain_tasks.iter().enumerate() {
@@ -31,13 +34,16 @@ pub(super) fn cotrain(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
         let models = Models {
             delta: r.models(
                 &format!("cotrain-{t}-delta"),
-                &[delta(&fr3, false), delta(&ur5, true)],
+                &[delta(&fr3, false), cross_delta(&ur5)],
             )?,
             command: r.models(
                 &format!("cotrain-{t}-command"),
-                &[command(&fr3, false), command(&ur5, true)],
+                &[command(&fr3, false), cross_command(&ur5)],
             )?,
             fr3_only: r.models(&format!("fr3only-{t}-delta"), &[delta(&fr3, false)])?,
+            source_only: r.models(&format!("ur5only-{t}-delta"), &[cross_delta(&ur5)])?,
+            source_only_command: r
+                .models(&format!("ur5only-{t}-command"), &[cross_command(&ur5)])?,
         };
         r.evaluate(spec, task, &models, &mut m)?;
     }
@@ -49,8 +55,10 @@ pub(super) fn cotrain(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
 pub(super) fn zero_shot(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
     let p = r.preset();
     let mut m = Measured::new(format!(
-        "{} UR5 demos of sweep; Δp and command policies deployed on FR3 unit 1 (SPACE through \
-         the adapter calibrated there).",
+        "{} UR5 demos of sweep, proprio masked (as every cross-robot source); Δp and command \
+         policies deployed on FR3 unit 1 (SPACE through the adapter calibrated there). \
+         In-domain controls: the same two policies run on the UR5 itself (Δp through an \
+         adapter calibrated there), so a transfer failure shows apart from a learner failure.",
         p.zero_shot_ur5
     ));
     let ur5 = r.dataset(
@@ -58,9 +66,9 @@ pub(super) fn zero_shot(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
         r.record_config(TaskKind::Sweep, Source::Ur5, p.zero_shot_ur5, 3000),
     )?;
     let models = Models {
-        delta: r.models("zeroshot-delta", &[delta(&ur5, false)])?,
-        command: r.models("zeroshot-command", &[command(&ur5, false)])?,
-        fr3_only: vec![],
+        delta: r.models("zeroshot-delta", &[cross_delta(&ur5)])?,
+        command: r.models("zeroshot-command", &[cross_command(&ur5)])?,
+        ..Default::default()
     };
     r.evaluate(spec, TaskKind::Sweep, &models, &mut m)?;
     Ok(m)
@@ -83,9 +91,9 @@ pub(super) fn hand(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
         r.record_config(task, Source::Fr3, p.hand_fr3, 5000),
     )?;
     let models = Models {
-        delta: r.models("hand-delta", &[delta(&fr3, true), delta(&hand, true)])?,
-        command: r.models("hand-command", &[command(&fr3, true), delta(&hand, true)])?,
-        fr3_only: vec![],
+        delta: r.models("hand-delta", &[delta(&fr3, true), cross_delta(&hand)])?,
+        command: r.models("hand-command", &[command(&fr3, true), cross_delta(&hand)])?,
+        ..Default::default()
     };
     r.evaluate(spec, task, &models, &mut m)?;
     Ok(m)
@@ -120,7 +128,7 @@ pub(super) fn many_units(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
         let models = Models {
             delta: r.models(&format!("fleet-{t}-delta"), &[delta(&data, false)])?,
             command: r.models(&format!("fleet-{t}-command"), &[command(&data, false)])?,
-            fr3_only: vec![],
+            ..Default::default()
         };
         r.evaluate(spec, task, &models, &mut m)?;
     }
