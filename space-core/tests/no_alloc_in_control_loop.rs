@@ -39,6 +39,40 @@ fn control_loop_does_not_allocate() {
         assert_eq!(n, 0, "{update:?}: {n} allocations in command/observe");
     }
 
+    // Offline calibration + RLS: the adapter started from a fit (its
+    // covariance from the calibration's information matrix).
+    let params = AdapterParams {
+        update: UpdateRule::rls_default(),
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let pairs: Vec<(Vec6, Vec6)> = (0..100)
+        .map(|i| {
+            let t = i as f64;
+            let d = Vec6::new(
+                (0.3 * t).sin(),
+                (0.7 * t).cos(),
+                (1.1 * t).sin(),
+                (1.3 * t).cos(),
+                (1.7 * t).sin(),
+                (1.9 * t).cos(),
+            ) * 0.005;
+            (d, d * 2.0)
+        })
+        .collect();
+    let (mut ad, _) = ActionAdapter::calibrate(pairs.iter().map(|(d, u)| (d, u)), params).unwrap();
+    let target = Vec6::new(0.004, 0.001, -0.002, 0.01, 0.0, 0.0);
+    let n = allocations_during(|| {
+        for i in 0..1000 {
+            let u = ad.command(&target);
+            let obs = u * 0.5 + Vec6::repeat(i as f64 * 1e-7);
+            ad.observe(&obs, &u);
+        }
+        ad.reset();
+    });
+    assert_eq!(n, 0, "RLS from the fit: {n} allocations in command/observe");
+
     // A whole executor tick, adapter mode, re-planning included, and with
     // temporal ensembling.
     for ensemble in [None, Some(0.1)] {
