@@ -189,7 +189,10 @@ pub(super) fn calib_traj(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
          the circle and square in the base's horizontal plane, orientation held, scaled by a \
          factor from U[0.2, 4.0])."
     ));
-    let name = "calib-traj.json";
+    // Renamed when the circle and square moved into the base's horizontal
+    // plane (issue 15): the key is (episodes, seed) only, so a cache of the
+    // earlier shapes must not be reused.
+    let name = "calib-traj-planar.json";
     let cached = r
         .cache()
         .load::<(usize, u64, Vec<f64>)>(name)
