@@ -1,8 +1,21 @@
-//! The presets of `space reproduce`: how many demos, rollouts, training
-//! seeds and optimiser steps every experiment gets.
+//! The presets of `space reproduce`: how many demos, rollouts and training
+//! seeds every experiment gets. Every experiment of a preset trains with the
+//! one training configuration ([`Preset::train_config`]): the learner's
+//! defaults, what `space train` does with no flags, for `quick` and `full`.
 
 use serde::{Deserialize, Serialize};
+use space_policy::TrainConfig;
 use space_sim::tasks::TaskKind;
+
+/// A reduced training budget (the smoke preset's: it checks plumbing, not
+/// policies).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrainBudget {
+    /// Training epochs.
+    pub epochs: usize,
+    /// Optimiser steps per epoch (batches of 256).
+    pub steps_per_epoch: usize,
+}
 
 /// Counts and budgets of a preset (recorded in `results.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -15,10 +28,10 @@ pub struct Preset {
     pub ablation_rollouts: usize,
     /// Training seeds per policy (success rates are pooled over them).
     pub seeds: usize,
-    /// Training epochs.
-    pub epochs: usize,
-    /// Optimiser steps per epoch (batches of 256).
-    pub steps_per_epoch: usize,
+    /// `None`: train with the learner's defaults ([`TrainConfig::default`]:
+    /// 100 epochs of one pass over the training samples each), as
+    /// `space train` does; a budget only for the smoke preset.
+    pub train_budget: Option<TrainBudget>,
     /// FR3 unit-1 pick-and-place demos (unit, rate, payload, Kp, raw,
     /// ablation and alternatives experiments).
     pub unit_demos: usize,
@@ -53,8 +66,7 @@ impl Preset {
             rollouts: 20,
             ablation_rollouts: 20,
             seeds: 1,
-            epochs: 100,
-            steps_per_epoch: 32,
+            train_budget: None,
             unit_demos: 50,
             cotrain_fr3: 20,
             cotrain_ur5: 100,
@@ -76,8 +88,10 @@ impl Preset {
             rollouts: 2,
             ablation_rollouts: 2,
             seeds: 1,
-            epochs: 2,
-            steps_per_epoch: 2,
+            train_budget: Some(TrainBudget {
+                epochs: 2,
+                steps_per_epoch: 2,
+            }),
             unit_demos: 3,
             cotrain_fr3: 2,
             cotrain_ur5: 2,
@@ -100,8 +114,7 @@ impl Preset {
             rollouts: 50,
             ablation_rollouts: 20,
             seeds: 3,
-            epochs: 200,
-            steps_per_epoch: 32,
+            train_budget: None,
             unit_demos: 50,
             cotrain_fr3: 20,
             cotrain_ur5: 250,
@@ -113,6 +126,35 @@ impl Preset {
             fleet_demos: 200,
             many_tasks: vec![TaskKind::MarkerToCup, TaskKind::MarkerFromCup],
             replay_episodes: 10,
+        }
+    }
+
+    /// The one training configuration of every experiment, for training
+    /// seed `seed`: [`TrainConfig::default`] with the seed (and the smoke
+    /// budget, if any).
+    pub fn train_config(&self, seed: u64) -> TrainConfig {
+        let mut config = TrainConfig {
+            seed,
+            ..TrainConfig::default()
+        };
+        if let Some(b) = self.train_budget {
+            config.epochs = b.epochs;
+            config.steps_per_epoch = Some(b.steps_per_epoch);
+        }
+        config
+    }
+
+    /// A short description of the training budget, for the report.
+    pub fn train_budget_text(&self) -> String {
+        match self.train_budget {
+            None => {
+                let d = TrainConfig::default();
+                format!(
+                    "the learner's defaults: {} epochs of one pass over the training samples",
+                    d.epochs
+                )
+            }
+            Some(b) => format!("{} epochs × {} steps of 256", b.epochs, b.steps_per_epoch),
         }
     }
 
@@ -129,13 +171,11 @@ impl Preset {
 mod tests {
     use super::*;
 
-    fn counts(p: &Preset) -> [usize; 13] {
+    fn counts(p: &Preset) -> [usize; 11] {
         [
             p.rollouts,
             p.ablation_rollouts,
             p.seeds,
-            p.epochs,
-            p.steps_per_epoch,
             p.unit_demos,
             p.cotrain_fr3,
             p.cotrain_ur5,
@@ -173,6 +213,27 @@ mod tests {
         assert_eq!(
             f.many_tasks,
             [TaskKind::MarkerToCup, TaskKind::MarkerFromCup]
+        );
+    }
+
+    /// One training configuration serves every experiment: `quick` and
+    /// `full` train exactly as `space train` does with no flags (only the
+    /// seed differs), so the learner's measured base success applies.
+    #[test]
+    fn quick_and_full_train_with_the_learners_defaults() {
+        for p in [Preset::quick(), Preset::full()] {
+            for seed in [0, 7] {
+                let want = TrainConfig {
+                    seed,
+                    ..TrainConfig::default()
+                };
+                assert_eq!(p.train_config(seed), want, "{}", p.name);
+            }
+        }
+        let smoke = Preset::smoke().train_config(3);
+        assert_eq!(
+            (smoke.epochs, smoke.steps_per_epoch, smoke.seed),
+            (2, Some(2), 3)
         );
     }
 

@@ -14,14 +14,13 @@ pub fn markdown(r: &ReproduceResults) -> String {
     let _ = writeln!(s, "# SPACE in simulation: reproduction report\n");
     let _ = writeln!(
         s,
-        "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), {} epochs × {} steps of 256), \
+        "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), trained with {}), \
          seed {}, {} on {}; this invocation took {:.0} s (steps found in its cache are reused, not re-run){}.\n",
         r.preset.name,
         r.preset.rollouts,
         r.preset.ablation_rollouts,
         r.preset.seeds,
-        r.preset.epochs,
-        r.preset.steps_per_epoch,
+        r.preset.train_budget_text(),
         r.seed,
         r.date,
         r.machine,

@@ -54,7 +54,6 @@ use indicatif::ProgressBar;
 use space_core::calib::ValidCalibParams;
 use space_core::exec::ExecParams;
 use space_core::{ActionTarget, ValidAdapterParams};
-use space_policy::TrainConfig;
 use space_sim::arm::SimArmConfig;
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{RecordConfig, Source};
@@ -178,12 +177,7 @@ impl Runner {
     pub(crate) fn models(&self, key: &str, sources: &[SourceSpec]) -> Result<Vec<PathBuf>> {
         (0..self.preset.seeds as u64)
             .map(|s| {
-                let config = TrainConfig {
-                    epochs: self.preset.epochs,
-                    steps_per_epoch: Some(self.preset.steps_per_epoch),
-                    seed: self.seed.wrapping_add(s),
-                    ..Default::default()
-                };
+                let config = self.preset.train_config(self.seed.wrapping_add(s));
                 self.cache.model(key, sources, config, &|m| self.status(m))
             })
             .collect()
