@@ -4,11 +4,14 @@ use anyhow::{Context, Result};
 use plotters::prelude::*;
 use std::path::Path;
 
-/// One bar: label, value, and an optional interval drawn as a whisker.
+/// One bar: label, value, an optional interval drawn as a whisker, and the
+/// paper's figure drawn as a marker beside it.
 pub(crate) struct Bar {
     pub(crate) label: String,
     pub(crate) value: f64,
     pub(crate) interval: Option<(f64, f64)>,
+    /// The paper's figure for the same condition, same unit.
+    pub(crate) paper: Option<f64>,
     /// Colour group (0 = SPACE / adapter, 1 = baseline, 2 = other).
     pub(crate) group: usize,
 }
@@ -19,7 +22,9 @@ const COLOURS: [RGBColor; 3] = [
     RGBColor(127, 127, 127),
 ];
 
-/// A horizontal bar chart (one row per bar), values in `0..x_max`.
+/// A horizontal bar chart (one row per bar), values in `0..x_max` (widened
+/// to show every paper marker and whisker); the y-label area is sized to
+/// the longest label so no tick label is clipped.
 pub(crate) fn bars(
     path: &Path,
     title: &str,
@@ -27,22 +32,40 @@ pub(crate) fn bars(
     x_max: f64,
     bars: &[Bar],
 ) -> Result<()> {
+    let x_max = bars
+        .iter()
+        .flat_map(|b| [b.paper, b.interval.map(|i| i.1)])
+        .flatten()
+        .filter(|v| v.is_finite())
+        .fold(x_max, |m, v| m.max(v * 1.05));
+    let longest = bars
+        .iter()
+        .map(|b| b.label.chars().count())
+        .max()
+        .unwrap_or(0) as u32;
+    let label_area = (8 * longest + 24).clamp(120, 520);
     let height = 80 + 28 * bars.len() as u32;
-    let root = SVGBackend::new(path, (760, height)).into_drawing_area();
+    let root = SVGBackend::new(path, (label_area + 480, height)).into_drawing_area();
     root.fill(&WHITE).context("plot")?;
     let n = bars.len() as i32;
+    let any_paper = bars.iter().any(|b| b.paper.is_some());
+    let x_desc = if any_paper {
+        format!("{x_label}   (bar: simulation with its 95 % interval; ◆: the paper)")
+    } else {
+        format!("{x_label}   (bar: simulation with its 95 % interval)")
+    };
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(36)
-        .y_label_area_size(300)
+        .y_label_area_size(label_area)
         .build_cartesian_2d(0.0..x_max, (0..(n - 1).max(1)).into_segmented())
         .context("plot")?;
     let labels: Vec<String> = bars.iter().map(|b| b.label.clone()).collect();
     chart
         .configure_mesh()
         .disable_y_mesh()
-        .x_desc(x_label)
+        .x_desc(x_desc)
         .y_labels(bars.len())
         .y_label_formatter(&|v| match v {
             SegmentValue::CenterOf(i) => labels
@@ -76,9 +99,29 @@ pub(crate) fn bars(
                 )))
                 .context("plot")?;
         }
+        if let Some(p) = b.paper.filter(|p| p.is_finite()) {
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    diamond(p, row, x_max),
+                    BLACK.filled(),
+                )))
+                .context("plot")?;
+        }
     }
     root.present().context("plot")?;
     Ok(())
+}
+
+/// A diamond marker at `x` on bar row `row`: as tall as the row, 3 % of
+/// the axis wide.
+fn diamond(x: f64, row: i32, x_max: f64) -> Vec<(f64, SegmentValue<i32>)> {
+    let dx = 0.015 * x_max;
+    vec![
+        (x - dx, SegmentValue::CenterOf(row)),
+        (x, SegmentValue::Exact(row)),
+        (x + dx, SegmentValue::CenterOf(row)),
+        (x, SegmentValue::Exact(row + 1)),
+    ]
 }
 
 /// Line series `(label, points)` over a shared x axis.
@@ -281,4 +324,64 @@ pub(crate) fn training_curves(
     }
     root.present().context("plot")?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bar chart shows every label whole (the label area grows with the
+    /// longest), a whisker per interval, and a diamond for each paper
+    /// figure, with the x range widened to hold a paper figure past the
+    /// simulated values.
+    #[test]
+    fn bars_show_paper_markers_intervals_and_whole_labels() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bars.svg");
+        let long = "beyond the paper: offline + RLS (λ = 0.99), a long label";
+        let bars_in = [
+            Bar {
+                label: "random".into(),
+                value: 6.3,
+                interval: Some((5.0, 7.5)),
+                paper: Some(6.39),
+                group: 0,
+            },
+            Bar {
+                label: long.into(),
+                value: 46.3,
+                interval: Some((40.0, 52.0)),
+                paper: Some(143.94),
+                group: 1,
+            },
+            Bar {
+                label: "no paper".into(),
+                value: 10.0,
+                interval: None,
+                paper: None,
+                group: 2,
+            },
+        ];
+        bars(&path, "test", "mm", 50.0, &bars_in).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        assert!(svg.contains(long), "the long label is written whole");
+        assert!(svg.contains("◆: the paper"), "the legend names the marker");
+        // two paper markers: filled polygons
+        assert_eq!(svg.matches("<polygon").count(), 2, "{svg}");
+        // the label area holds the longest label at 8 px per character
+        let width: u32 = svg
+            .split("width=\"")
+            .nth(1)
+            .and_then(|w| w.split('"').next())
+            .and_then(|w| w.parse().ok())
+            .unwrap();
+        assert!(width >= 8 * long.chars().count() as u32 + 480, "{width}");
+        // the axis reaches past the paper's 143.94 mm
+        let ticks: Vec<f64> = svg
+            .split("</text>")
+            .filter_map(|t| t.rsplit('>').next()?.trim().parse().ok())
+            .collect();
+        let top = ticks.iter().cloned().fold(0.0, f64::max);
+        assert!(top >= 140.0, "x axis ends at {top}: {ticks:?}");
+    }
 }

@@ -1,10 +1,12 @@
 //! `report.md` from the results of `reproduce` ([`crate::results`] only).
 
 use crate::experiments::verdict::{Verdict, RULE};
-use crate::results::{show_tally, ReproduceResults};
+use crate::results::{show_tally, Pooled, ReproduceResults};
 use std::fmt::Write;
 
-/// The report: a summary of the verdicts and the one rule they follow,
+/// The report: a summary of the verdicts and the one rule they follow;
+/// the physics calibration (the replay targets and where the simulation
+/// sits); the learner's base success on each robot that recorded its data;
 /// then one section per experiment with its protocol, its table (paper
 /// beside simulation), its claims with their intervals and verdicts, and
 /// its plots.
@@ -61,6 +63,8 @@ pub fn markdown(r: &ReproduceResults) -> String {
             );
         }
     }
+    physics_calibration(r, &mut s);
+    base_success(r, &mut s);
     for e in &r.experiments {
         let _ = writeln!(s, "\n## {} (`{}`)\n", e.title, e.id);
         let _ = writeln!(s, "{}\n", e.protocol);
@@ -87,4 +91,125 @@ pub fn markdown(r: &ReproduceResults) -> String {
         let _ = writeln!(s, "\n_{:.0} s._", e.wall_s);
     }
     s
+}
+
+/// The replay experiment's rows (recorded commands and Δp + adapter replayed
+/// on another arm, against the paper's measurements on real robots): the
+/// physics targets, first, because every other experiment rests on them.
+fn physics_calibration(r: &ReproduceResults, s: &mut String) {
+    let Some(e) = r.experiments.iter().find(|e| e.id == "replay") else {
+        return;
+    };
+    let _ = writeln!(
+        s,
+        "\n## Physics calibration: where the simulation sits\n\n\
+         The simulated arms are calibrated against physical measurements only (datasheets and the \
+         paper's replay table), never against a claim. The replay of recorded demos is that \
+         table's measurement (section `replay` below has its protocol and claims):\n"
+    );
+    let _ = writeln!(s, "| replay | paper (real robots) | simulation |");
+    let _ = writeln!(s, "|---|---|---|");
+    for row in &e.rows {
+        let _ = writeln!(s, "| {} | {} | {} |", row.condition, row.paper, row.sim);
+    }
+}
+
+/// The in-domain rows: each policy on the robot that recorded its data
+/// (FR3 unit 1 at 15 Hz; the UR5-only policies on the UR5), so a gap in an
+/// experiment can be told from a learner that fails at home.
+fn base_success(r: &ReproduceResults, s: &mut String) {
+    let pooled = |exp: &str, key: &str| -> Option<Pooled> {
+        let e = r.experiments.iter().find(|e| e.id == exp)?;
+        serde_json::from_value(e.numbers.get(key)?.clone()).ok()
+    };
+    let mut rows = Vec::new();
+    if let (Some(d), Some(c)) = (
+        pooled("unit", "unit1_space"),
+        pooled("unit", "unit1_command"),
+    ) {
+        rows.push((
+            "FR3 unit 1 (`unit`)".to_string(),
+            "pnp-box".to_string(),
+            d,
+            c,
+        ));
+    }
+    if let Some(e) = r.experiments.iter().find(|e| e.id == "cotrain") {
+        let mut tasks: Vec<&str> = e
+            .numbers
+            .keys()
+            .filter_map(|k| k.strip_suffix("_ur5_space"))
+            .collect();
+        tasks.sort_unstable();
+        for t in tasks {
+            if let (Some(d), Some(c)) = (
+                pooled("cotrain", &format!("{t}_ur5_space")),
+                pooled("cotrain", &format!("{t}_ur5_command")),
+            ) {
+                rows.push((
+                    "UR5, UR5-only data (`cotrain` control)".into(),
+                    t.into(),
+                    d,
+                    c,
+                ));
+            }
+        }
+    }
+    if let (Some(d), Some(c)) = (
+        pooled("zero-shot", "ur5_space"),
+        pooled("zero-shot", "ur5_command"),
+    ) {
+        rows.push((
+            "UR5, UR5-only data (`zero-shot` control)".into(),
+            "sweep".into(),
+            d,
+            c,
+        ));
+    }
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## The learner on the robot that recorded its data\n\n\
+         Every comparison below is between policies that should work where their data was \
+         recorded; these are their success rates there (Wilson 95 % intervals).\n"
+    );
+    let _ = writeln!(s, "| robot | task | Δp + adapter | command policy |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for (robot, task, d, c) in rows {
+        let _ = writeln!(s, "| {robot} | {task} | {} | {} |", d.show(), c.show());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The report opens with the verdicts, then the physics calibration,
+    /// then the learner's base success on each robot, then the experiments;
+    /// read from the committed `--quick` run.
+    #[test]
+    fn the_report_shows_physics_then_base_success_then_the_experiments() {
+        let r: crate::results::ReproduceResults =
+            serde_json::from_str(include_str!("../../results/reproduce-quick/results.json"))
+                .unwrap();
+        let md = super::markdown(&r);
+        let at = |h: &str| {
+            md.find(h)
+                .unwrap_or_else(|| panic!("no {h:?} in the report"))
+        };
+        let claims = at("| experiment | claim | rule |");
+        let physics = at("## Physics calibration");
+        let base = at("## The learner on the robot that recorded its data");
+        let first = at("(`replay`)");
+        assert!(claims < physics && physics < base && base < first);
+        // the base-success table has the FR3 unit-1 row and a UR5 row
+        let section = &md[base..first];
+        assert!(
+            section.contains("| FR3 unit 1 (`unit`) | pnp-box |"),
+            "{section}"
+        );
+        assert!(section.contains("UR5, UR5-only data"), "{section}");
+        // the physics table repeats the replay rows
+        assert!(md[physics..base].contains("UR5 → FR3: commands"));
+    }
 }

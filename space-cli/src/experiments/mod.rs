@@ -333,12 +333,14 @@ impl Runner {
                     label,
                     value: p.pct(),
                     interval: Some((100.0 * p.rate.ci_low, 100.0 * p.rate.ci_high)),
+                    paper: c.paper.success(),
                     group,
                 },
                 (None, Some(value)) => Bar {
                     label,
                     value,
-                    interval: None,
+                    interval: mean_interval(&v.samples),
+                    paper: c.paper.mm(),
                     group,
                 },
                 (None, None) => anyhow::bail!("condition {} measured nothing", c.id),
@@ -656,6 +658,19 @@ pub fn write_outputs(out: &Path, results: &crate::results::ReproduceResults) -> 
     let report = crate::report::markdown(results);
     space_core::util::write_atomic(&out.join("report.md"), report.as_bytes())
         .with_context(|| format!("cannot write {}", out.join("report.md").display()))
+}
+
+/// The normal 95 % interval of the mean of `samples` (`None` with fewer
+/// than two): the whisker of a measured bar.
+fn mean_interval(samples: &[f64]) -> Option<(f64, f64)> {
+    let n = samples.len();
+    if n < 2 || !samples.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let m = samples.iter().sum::<f64>() / n as f64;
+    let var = samples.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let half = 1.96 * (var / n as f64).sqrt();
+    Some((m - half, m + half))
 }
 
 #[cfg(test)]
