@@ -85,6 +85,12 @@ pub fn markdown(r: &ReproduceResults) -> String {
                 c.rule
             );
         }
+        if !e.failures.is_empty() {
+            let _ = writeln!(s, "\nHow the failed rollouts ended:\n");
+            for f in &e.failures {
+                let _ = writeln!(s, "- {}.", f.show());
+            }
+        }
         for p in &e.plots {
             let _ = writeln!(s, "\n![{}]({p})", e.title);
         }

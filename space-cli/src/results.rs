@@ -7,7 +7,7 @@ use crate::engine::{EvalOutcome, Shard};
 use crate::experiments::verdict::{Comparison, Verdict};
 use crate::preset::Preset;
 use serde::{Deserialize, Serialize};
-use space_sim::tasks::rollout::SuccessRate;
+use space_sim::tasks::rollout::{RolloutEnd, SuccessRate};
 
 /// One line of an experiment's table: the paper's figure beside the
 /// simulated one.
@@ -125,6 +125,85 @@ pub struct Experiment {
     pub numbers: serde_json::Map<String, serde_json::Value>,
     /// Wall time of this invocation's share of the experiment, s.
     pub wall_s: f64,
+    /// How the failed rollouts of each rollout condition ended (conditions
+    /// without failures left out). Absent in files written before it.
+    #[serde(default)]
+    pub failures: Vec<FailurePhases>,
+}
+
+/// How the failed rollouts of one condition ended, read from their traces:
+/// what a claim that does not reproduce can be explained by.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FailurePhases {
+    /// The condition's row label.
+    pub condition: String,
+    /// Rollouts, pooled over training seeds.
+    pub rollouts: usize,
+    /// Of them, failed.
+    pub failures: usize,
+    /// Failed by a fault (the arm, the policy or the adapter stopped).
+    pub faults: usize,
+    /// Timed out without the gripper target ever above 0.5.
+    pub timed_out_never_closed: usize,
+    /// Timed out after the gripper target went above 0.5.
+    pub timed_out_after_closing: usize,
+    /// Timed out, in outcomes that did not record the gripper (written
+    /// before `RolloutOutcome::gripper_closed` existed, and untraced).
+    #[serde(default)]
+    pub timed_out_unknown: usize,
+}
+
+impl FailurePhases {
+    /// Count the phases of `evals`' failed rollouts.
+    pub fn of(condition: &str, evals: &[EvalOutcome]) -> Self {
+        let mut f = Self {
+            condition: condition.into(),
+            rollouts: 0,
+            failures: 0,
+            faults: 0,
+            timed_out_never_closed: 0,
+            timed_out_after_closing: 0,
+            timed_out_unknown: 0,
+        };
+        for o in evals.iter().flat_map(|e| &e.outcomes) {
+            f.rollouts += 1;
+            if o.success {
+                continue;
+            }
+            f.failures += 1;
+            let closed = o.gripper_closed.or_else(|| {
+                (!o.gripper_trace.is_empty()).then(|| o.gripper_trace.iter().any(|&g| g > 0.5))
+            });
+            match (&o.end, closed) {
+                (RolloutEnd::Fault { .. }, _) => f.faults += 1,
+                (_, Some(true)) => f.timed_out_after_closing += 1,
+                (_, Some(false)) => f.timed_out_never_closed += 1,
+                (_, None) => f.timed_out_unknown += 1,
+            }
+        }
+        f
+    }
+
+    /// One line: `SPACE: 16 of 20 failed: 12 timed out with the gripper
+    /// never closed, 4 timed out after closing it, 0 by a fault` (and how
+    /// many are unknown, if any).
+    pub fn show(&self) -> String {
+        let unknown = if self.timed_out_unknown > 0 {
+            format!(", {} timed out unrecorded", self.timed_out_unknown)
+        } else {
+            String::new()
+        };
+        format!(
+            "{}: {} of {} failed: {} timed out with the gripper never closed, {} timed out \
+             after closing it, {} by a fault{unknown}",
+            self.condition,
+            self.failures,
+            self.rollouts,
+            self.timed_out_never_closed,
+            self.timed_out_after_closing,
+            self.faults
+        )
+    }
 }
 
 impl Experiment {
@@ -139,6 +218,7 @@ impl Experiment {
             plots: vec![],
             numbers: Default::default(),
             wall_s: 0.0,
+            failures: vec![],
         }
     }
 
@@ -253,6 +333,78 @@ pub fn mean(v: impl Iterator<Item = f64>) -> f64 {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    /// Failed rollouts are counted by how they ended: a fault, a timeout
+    /// with the gripper never closed, a timeout after closing it (or
+    /// unknown, for outcomes recorded without the flag); the successes
+    /// count only as rollouts.
+    #[test]
+    fn failure_phases_count_how_failed_rollouts_ended() {
+        use space_sim::tasks::rollout::RolloutOutcome;
+        let outcome = |success: bool, end: RolloutEnd, closes: Option<bool>| RolloutOutcome {
+            layout: Some(0),
+            seed: 0,
+            success,
+            completion_time_s: success.then_some(5.0),
+            ticks: 10,
+            end,
+            tracking_error_mm: None,
+            gripper_trace: vec![],
+            bias_trace: vec![],
+            path_trace: vec![],
+            faults: vec![],
+            stale_ticks: 0,
+            gripper_closed: closes,
+        };
+        let eval = |outcomes| EvalOutcome {
+            setting: crate::experiments::tests::fr3_setting(),
+            calibration: None,
+            indices: vec![0],
+            outcomes,
+        };
+        let fault = RolloutEnd::Fault {
+            reason: "adapter".into(),
+        };
+        let evals = [
+            eval(vec![
+                outcome(true, RolloutEnd::Success, Some(true)),
+                outcome(false, RolloutEnd::TimeLimit, Some(false)),
+                outcome(false, RolloutEnd::TimeLimit, Some(false)),
+            ]),
+            eval(vec![
+                outcome(false, RolloutEnd::TimeLimit, Some(true)),
+                outcome(false, fault, Some(true)),
+            ]),
+        ];
+        let f = FailurePhases::of("SPACE", &evals);
+        assert_eq!(
+            (
+                f.rollouts,
+                f.failures,
+                f.timed_out_never_closed,
+                f.timed_out_after_closing,
+                f.faults
+            ),
+            (5, 4, 2, 1, 1)
+        );
+        assert_eq!(
+            f.show(),
+            "SPACE: 4 of 5 failed: 2 timed out with the gripper never closed, 1 timed out after \
+             closing it, 1 by a fault"
+        );
+        // an old outcome without the flag: a trace decides, else unknown
+        let mut old = outcome(false, RolloutEnd::TimeLimit, None);
+        let f = FailurePhases::of("old", &[eval(vec![old.clone()])]);
+        assert_eq!((f.timed_out_unknown, f.timed_out_never_closed), (1, 0));
+        assert!(
+            f.show().ends_with(", 1 timed out unrecorded"),
+            "{}",
+            f.show()
+        );
+        old.gripper_trace = vec![0.0, 0.26, 0.9];
+        let f = FailurePhases::of("old", &[eval(vec![old])]);
+        assert_eq!((f.timed_out_unknown, f.timed_out_after_closing), (0, 1));
+    }
 
     /// A pooled rate of `successes` in `trials` (synthetic numbers).
     pub(crate) fn pooled(successes: usize, trials: usize, completion: Option<f64>) -> Pooled {

@@ -48,7 +48,7 @@ use crate::cache::{Cache, SourceSpec};
 use crate::engine::{EvalOutcome, EvalSetting, LayoutSet};
 use crate::plot::{self, Bar};
 use crate::preset::Preset;
-use crate::results::{mean, Experiment, Pooled, Row};
+use crate::results::{mean, Experiment, FailurePhases, Pooled, Row};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use space_core::calib::ValidCalibParams;
@@ -364,6 +364,12 @@ impl Runner {
             });
             if let (How::Rollouts { .. }, Some(p)) = (c.how, &v.rate) {
                 e.number(&id, p);
+            }
+            if let Some(evals) = m.evals.get(&id) {
+                let f = FailurePhases::of(&e.rows[e.rows.len() - 1].condition, evals);
+                if f.failures > 0 {
+                    e.failures.push(f);
+                }
             }
         }
         let figure = |id: &str| {

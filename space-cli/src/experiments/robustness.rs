@@ -145,6 +145,7 @@ mod tests {
                 path_trace: vec![],
                 faults: vec![],
                 stale_ticks: 0,
+                gripper_closed: Some(true),
             };
             crate::engine::EvalOutcome {
                 setting: s,

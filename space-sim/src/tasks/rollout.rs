@@ -68,6 +68,11 @@ pub struct RolloutOutcome {
     /// did not learn from them ([`space_core::exec::TickReport::fresh`]).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub stale_ticks: u64,
+    /// Whether the gripper target went above 0.5 at any tick (traced or
+    /// not): a failed rollout that never closed it failed before its grasp.
+    /// `None` in outcomes written before it was recorded (2026-12-17).
+    #[serde(default)]
+    pub gripper_closed: Option<bool>,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -115,9 +120,11 @@ where
     let deltas = exec.mode() != space_core::exec::ExecMode::Command;
     let (mut err_sum, mut err_n) = (0.0, 0usize);
     let mut stale_ticks = 0;
+    let mut gripper_closed = false;
     while !env.done() {
         match exec.tick(env, policy) {
             Ok(report) => {
+                gripper_closed |= report.gripper > 0.5;
                 if !report.fresh {
                     stale_ticks += 1;
                 } else if deltas {
@@ -170,6 +177,7 @@ where
         path_trace,
         faults: env.embodiment().fault_events().to_vec(),
         stale_ticks,
+        gripper_closed: Some(gripper_closed),
     })
 }
 
@@ -324,6 +332,7 @@ mod tests {
             path_trace: vec![],
             faults: vec![],
             stale_ticks: 0,
+            gripper_closed: Some(false),
         };
         assert_eq!(median_completion_s(&[o(None)]), None);
         assert_eq!(
