@@ -658,16 +658,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn executor_names_round_trip() {
-        for name in ExecutorKind::NAMES {
-            let k: ExecutorKind = name.parse().unwrap();
-            assert_eq!(k.name(), *name);
-            assert_eq!(serde_json::to_value(k).unwrap(), *name);
-        }
-        assert!("adapter-lms".parse::<ExecutorKind>().is_err());
-    }
-
-    #[test]
     fn offline_rls_runs_rls_with_the_settings_forgetting_or_the_default() {
         let mut s = crate::experiments::tests::fr3_setting();
         s.executor = ExecutorKind::AdapterRls;

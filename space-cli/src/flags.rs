@@ -119,6 +119,7 @@ mod tests {
             assert_eq!(serde_json::to_value(k).unwrap(), *name);
         }
         assert!("magic".parse::<ExecutorKind>().is_err());
+        assert!("adapter-lms".parse::<ExecutorKind>().is_err());
     }
 
     #[test]

@@ -11,6 +11,17 @@ use space_testkit::alloc::{allocations_during, CountingAllocator};
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
+/// 1000 adapter commands, each followed by its observation (half the
+/// command achieved, plus a slow drift).
+fn drive(ad: &mut ActionAdapter) {
+    let target = Vec6::new(0.004, 0.001, -0.002, 0.01, 0.0, 0.0);
+    for i in 0..1000 {
+        let u = ad.command(&target);
+        let obs = u * 0.5 + Vec6::repeat(i as f64 * 1e-7);
+        ad.observe(&obs, &u);
+    }
+}
+
 // Allocations are counted on the calling thread (the loop runs on it).
 #[test]
 fn control_loop_does_not_allocate() {
@@ -26,14 +37,12 @@ fn control_loop_does_not_allocate() {
         .check()
         .unwrap();
         let mut ad = ActionAdapter::new(Mat6::identity() * 2.0, Vec6::zeros(), params);
-        let target = Vec6::new(0.004, 0.001, -0.002, 0.01, 0.0, 0.0);
         let n = allocations_during(|| {
-            for i in 0..1000 {
-                let u = ad.command(&target);
-                let obs = u * 0.5 + Vec6::repeat(i as f64 * 1e-7);
-                ad.observe(&obs, &u);
-            }
-            ad.observe(&Vec6::repeat(f64::NAN), &target);
+            drive(&mut ad);
+            ad.observe(
+                &Vec6::repeat(f64::NAN),
+                &Vec6::new(0.004, 0.001, -0.002, 0.01, 0.0, 0.0),
+            );
             ad.reset();
         });
         assert_eq!(n, 0, "{update:?}: {n} allocations in command/observe");
@@ -62,13 +71,8 @@ fn control_loop_does_not_allocate() {
         })
         .collect();
     let (mut ad, _) = ActionAdapter::calibrate(pairs.iter().map(|(d, u)| (d, u)), params).unwrap();
-    let target = Vec6::new(0.004, 0.001, -0.002, 0.01, 0.0, 0.0);
     let n = allocations_during(|| {
-        for i in 0..1000 {
-            let u = ad.command(&target);
-            let obs = u * 0.5 + Vec6::repeat(i as f64 * 1e-7);
-            ad.observe(&obs, &u);
-        }
+        drive(&mut ad);
         ad.reset();
     });
     assert_eq!(n, 0, "RLS from the fit: {n} allocations in command/observe");

@@ -339,7 +339,12 @@ impl Runner {
                 (None, Some(value)) => Bar {
                     label,
                     value,
-                    interval: mean_interval(&v.samples),
+                    interval: {
+                        // the whisker: the mean's normal 95 % interval (none
+                        // below two samples)
+                        let i = verdict::mean_interval(&v.samples);
+                        (i.low.is_finite() && i.high.is_finite()).then_some((i.low, i.high))
+                    },
                     paper: c.paper.mm(),
                     group,
                 },
@@ -664,19 +669,6 @@ pub fn write_outputs(out: &Path, results: &crate::results::ReproduceResults) -> 
     let report = crate::report::markdown(results);
     space_core::util::write_atomic(&out.join("report.md"), report.as_bytes())
         .with_context(|| format!("cannot write {}", out.join("report.md").display()))
-}
-
-/// The normal 95 % interval of the mean of `samples` (`None` with fewer
-/// than two): the whisker of a measured bar.
-fn mean_interval(samples: &[f64]) -> Option<(f64, f64)> {
-    let n = samples.len();
-    if n < 2 || !samples.iter().all(|v| v.is_finite()) {
-        return None;
-    }
-    let m = samples.iter().sum::<f64>() / n as f64;
-    let var = samples.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1) as f64;
-    let half = 1.96 * (var / n as f64).sqrt();
-    Some((m - half, m + half))
 }
 
 #[cfg(test)]
