@@ -84,6 +84,9 @@ pub fn markdown(r: &ReproduceResults) -> String {
                 c.show_intervals(),
                 c.rule
             );
+            if let Some(why) = &c.why {
+                let _ = writeln!(s, "  - Why: {why}");
+            }
         }
         if !e.failures.is_empty() {
             let _ = writeln!(s, "\nHow the failed rollouts ended:\n");

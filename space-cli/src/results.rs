@@ -41,6 +41,11 @@ pub struct Claim {
     /// Its comparisons, each with its 95 % interval and verdict (none in a
     /// file written before they existed).
     pub intervals: Vec<Comparison>,
+    /// For a claim that did not reproduce: one measured sentence on why
+    /// (see `experiments::why`); `None` for a reproduced claim and in
+    /// files written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub why: Option<String>,
 }
 
 /// A [`Claim`] as read back, from before the verdict existed or after.
@@ -54,6 +59,8 @@ struct ClaimRecord {
     verdict: Option<Verdict>,
     #[serde(default)]
     intervals: Vec<Comparison>,
+    #[serde(default)]
+    why: Option<String>,
 }
 
 impl From<ClaimRecord> for Claim {
@@ -70,6 +77,7 @@ impl From<ClaimRecord> for Claim {
             reproduced: c.reproduced,
             verdict: c.verdict.unwrap_or(old),
             intervals: c.intervals,
+            why: c.why,
         }
     }
 }
@@ -443,9 +451,11 @@ pub(crate) mod tests {
         let c: Claim = serde_json::from_str(old).unwrap();
         assert_eq!(c.verdict, Verdict::Reproduced);
         assert!(c.intervals.is_empty());
+        assert_eq!(c.why, None);
         let now = Claim {
             reproduced: false,
             verdict: Verdict::Undecided,
+            why: Some("a − b: +0 pp [-28, +28]: …".into()),
             ..c
         };
         let text = serde_json::to_string(&now).unwrap();

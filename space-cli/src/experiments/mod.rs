@@ -40,6 +40,7 @@ pub mod spec;
 mod table;
 mod transfer;
 pub mod verdict;
+mod why;
 
 pub use spec::{ClaimSpec, Condition, ExperimentSpec, PaperFigure};
 pub use table::TABLE;
@@ -387,7 +388,9 @@ impl Runner {
             match (claim.over, per_task) {
                 (Over::Average, _) => {
                     let r = Averages { m: &m };
-                    e.claims.push(render_claim(claim, None, &r, &figure)?);
+                    let mut c = render_claim(claim, None, &r, &figure)?;
+                    c.why = why::why(spec, claim, None, &c, &e.rows, &m)?;
+                    e.claims.push(c);
                 }
                 (Over::Each, true) => {
                     for &t in &m.tasks {
@@ -395,12 +398,16 @@ impl Runner {
                             m: &m,
                             task: Some(t),
                         };
-                        e.claims.push(render_claim(claim, Some(t), &r, &figure)?);
+                        let mut c = render_claim(claim, Some(t), &r, &figure)?;
+                        c.why = why::why(spec, claim, Some(t), &c, &e.rows, &m)?;
+                        e.claims.push(c);
                     }
                 }
                 (Over::Each, false) => {
                     let r = ForTask { m: &m, task: None };
-                    e.claims.push(render_claim(claim, None, &r, &figure)?);
+                    let mut c = render_claim(claim, None, &r, &figure)?;
+                    c.why = why::why(spec, claim, None, &c, &e.rows, &m)?;
+                    e.claims.push(c);
                 }
             }
         }

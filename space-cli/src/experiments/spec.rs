@@ -522,6 +522,10 @@ pub struct ClaimSpec {
     pub paper: Paper,
     /// Per task or on averages.
     pub over: Over,
+    /// Further conditions whose measurements explain the claim when it does
+    /// not reproduce (the in-domain controls of a cross-robot claim); see
+    /// [`super::why`].
+    pub explained_by: &'static [&'static str],
 }
 
 /// The standard rule of a gap claim.
@@ -538,6 +542,7 @@ impl ClaimSpec {
             test: Test::Gap { space, base },
             paper: Paper::Figures,
             over: Over::Each,
+            explained_by: &[],
         }
     }
 
@@ -549,6 +554,7 @@ impl ClaimSpec {
             test,
             paper: Paper::Figures,
             over: Over::Each,
+            explained_by: &[],
         }
     }
 
@@ -561,6 +567,12 @@ impl ClaimSpec {
     /// Judged on the averages over the tasks.
     pub const fn averaged(mut self) -> Self {
         self.over = Over::Average;
+        self
+    }
+
+    /// Explained, when it does not reproduce, by conditions `ids` too.
+    pub const fn explained_by(mut self, ids: &'static [&'static str]) -> Self {
+        self.explained_by = ids;
         self
     }
 
@@ -919,6 +931,7 @@ pub(crate) fn render_claim(
         reproduced: verdict == Verdict::Reproduced,
         verdict,
         intervals,
+        why: None,
     })
 }
 

@@ -126,13 +126,13 @@ const COTRAIN: ExperimentSpec = ExperimentSpec {
             "SPACE co-training beats command co-training (+{paper} % average)",
             "gap pooled over the tasks ≥ {half} pp, 95 % interval above 0",
             Test::Gap { space: "{t}_space", base: "{t}_command" },
-        ).paper(Paper::Of("average")).averaged(),
+        ).paper(Paper::Of("average")).averaged().explained_by(&["{t}_ur5_space", "{t}_ur5_command"]),
         // "Above" in words only: judged against 0 pp (a plain ordering).
         ClaimSpec::new(
             "SPACE co-training is above FR3-only training",
             "SPACE co-train − FR3-only pooled over the tasks: 95 % interval above 0 pp",
             Test::Gap { space: "{t}_space", base: "{t}_fr3_only" },
-        ).paper(Paper::Stated(0.0)).averaged(),
+        ).paper(Paper::Stated(0.0)).averaged().explained_by(&["{t}_ur5_space"]),
     ],
     success_plot: true,
 };
@@ -147,7 +147,8 @@ const ZERO_SHOT: ExperimentSpec = ExperimentSpec {
         roll("ur5_space", "in-domain control: SPACE on the UR5", NONE, Delta, Adapter, UR5, "zeroshot-ur5-space").bar("SPACE on UR5 (control)", OTHER),
         roll("ur5_command", "in-domain control: commands on the UR5", NONE, CMD, Command, UR5, "zeroshot-ur5-command").bar("commands on UR5 (control)", OTHER),
     ],
-    claims: &[ClaimSpec::gap("UR5-only data transfers zero-shot with SPACE, not with commands", "space", "command")],
+    claims: &[ClaimSpec::gap("UR5-only data transfers zero-shot with SPACE, not with commands", "space", "command")
+        .explained_by(&["ur5_space", "ur5_command"])],
     success_plot: true,
 };
 

@@ -51,10 +51,10 @@ fn experiments_are_in_report_order_with_unique_ids() {
 }
 
 #[test]
-fn every_claim_reads_conditions_of_its_experiment() {
+fn every_claim_reads_and_is_explained_by_conditions_of_its_experiment() {
     for e in &TABLE {
         for claim in e.claims {
-            for id in claim.conditions() {
+            for &id in claim.conditions().iter().chain(claim.explained_by) {
                 assert!(
                     e.condition(id).is_some(),
                     "{}: `{}` reads `{id}`, which is not a condition",

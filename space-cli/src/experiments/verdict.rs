@@ -121,6 +121,13 @@ impl Interval {
     }
 }
 
+/// `x` rounded to `decimals`, with −0 made 0 (so `{:+.0}` of −0.3 prints
+/// `+0`, not `-0`).
+fn round_to(x: f64, decimals: i32) -> f64 {
+    let k = 10f64.powi(decimals);
+    (x * k).round() / k + 0.0
+}
+
 /// The three-way rule on an effect measured in the paper's direction
 /// (positive: the paper's sign) with `needed` half the paper's size on
 /// the same scale (0 for a plain ordering): reproduced when the estimate
@@ -319,23 +326,56 @@ impl Comparison {
         }
     }
 
+    /// Why this comparison did not reproduce, in words: for `not
+    /// reproduced`, that its interval stays below what the rule asks; for
+    /// `undecided`, which of the rule's two bounds the interval straddles
+    /// (no effect, or the half-size asked). `None` when it reproduced.
+    pub fn shortfall(&self) -> Option<String> {
+        let show = self.show();
+        let (stated, _) = show.split_once(", needs").unwrap_or((&show, ""));
+        let (none, needed) = match self.scale {
+            Scale::Pp => ("0 pp".to_string(), format!("{:+.0} pp", self.needed)),
+            Scale::Ratio => ("1×".to_string(), format!("{:.2}×", self.needed)),
+            Scale::Mm => ("0 mm".to_string(), format!("{:+.2} mm", self.needed)),
+        };
+        let bounded = self.low.is_finite() && self.high.is_finite();
+        Some(match self.verdict {
+            Verdict::Reproduced => return None,
+            Verdict::NotReproduced => {
+                format!("{stated}: the whole interval is below the {needed} the rule asks")
+            }
+            Verdict::Undecided if !bounded => {
+                format!("{stated}: too few samples for an interval")
+            }
+            Verdict::Undecided if self.estimate >= self.needed => format!(
+                "{stated}: the estimate reaches the {needed} asked but the interval also holds {none}, \
+                 so this sample size cannot decide"
+            ),
+            Verdict::Undecided => format!(
+                "{stated}: the estimate is short of the {needed} asked but the interval reaches it, \
+                 so this sample size cannot decide"
+            ),
+        })
+    }
+
     /// `space − command: +50 pp [+21, +70], needs ≥ +46`.
     pub fn show(&self) -> String {
         let bounded = self.low.is_finite() && self.high.is_finite();
+        let (low, high) = (self.low, self.high);
         let (num, interval, needed) = match self.scale {
             Scale::Pp => (
                 format!("{:+.0} pp", self.estimate),
-                format!("[{:+.0}, {:+.0}]", self.low, self.high),
+                format!("[{:+.0}, {:+.0}]", round_to(low, 0), round_to(high, 0)),
                 format!("{:+.0} pp", self.needed),
             ),
             Scale::Ratio => (
                 format!("{:.2}×", self.estimate),
-                format!("[{:.2}, {:.2}]", self.low, self.high),
+                format!("[{:.2}, {:.2}]", low, high),
                 format!("{:.2}×", self.needed),
             ),
             Scale::Mm => (
                 format!("{:+.2} mm", self.estimate),
-                format!("[{:+.2}, {:+.2}]", self.low, self.high),
+                format!("[{:+.2}, {:+.2}]", round_to(low, 2), round_to(high, 2)),
                 format!("{:+.2} mm", self.needed),
             ),
         };
@@ -477,6 +517,31 @@ mod tests {
         assert_eq!(Verdict::all([Undecided, NotReproduced]), NotReproduced);
         assert_eq!(Verdict::all([]), Undecided);
         assert_eq!(Undecided.to_string(), "undecided at this size");
+    }
+
+    #[test]
+    fn a_shortfall_says_which_bound_the_interval_misses() {
+        assert_eq!(round_to(-0.3, 0).to_string(), "0");
+        assert_eq!(format!("{:+.0}", round_to(-0.3, 0)), "+0");
+        let ok = Comparison::gap("a − b".into(), (20, 20), (0, 20), 46.0);
+        assert_eq!(ok.shortfall(), None);
+        let short = Comparison::gap("a − b".into(), (10, 20), (10, 20), 46.0);
+        assert_eq!(short.verdict, Verdict::NotReproduced);
+        assert_eq!(
+            short.shortfall().unwrap(),
+            "a − b: +0 pp [-28, +28]: the whole interval is below the +46 pp the rule asks"
+        );
+        // 14 vs 6 of 20: +40 pp, short of the 46 asked, interval reaching it
+        let open = Comparison::gap("a − b".into(), (14, 20), (6, 20), 46.0);
+        assert_eq!(open.verdict, Verdict::Undecided);
+        assert!(open
+            .shortfall()
+            .unwrap()
+            .contains("short of the +46 pp asked"));
+        // 3 vs 1 of 5 against 20 pp: +40 pp, but the interval holds 0
+        let wide = Comparison::gap("a − b".into(), (3, 5), (1, 5), 20.0);
+        assert_eq!(wide.verdict, Verdict::Undecided, "{wide:?}");
+        assert!(wide.shortfall().unwrap().contains("also holds 0 pp"));
     }
 
     #[test]
