@@ -90,6 +90,15 @@ impl Cache {
         }
     }
 
+    /// The cache in folder `dir`; datasets are recorded and models trained
+    /// with `threads` workers.
+    pub fn in_dir(dir: &Path, threads: usize) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            threads,
+        }
+    }
+
     /// The cache folder.
     pub fn dir(&self) -> &Path {
         &self.dir

@@ -3,6 +3,7 @@
 
 use crate::flags::{self, typed};
 use crate::output::{spinner, write_results};
+use crate::rundir::OutArgs;
 use crate::sim::{adapter_setup, RobotArgs};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -12,7 +13,6 @@ use space_core::adapter::{AdapterFile, AdapterProvenance, CalibrationRecord, Fit
 use space_core::calib::{run_calibration, CalibParams, CalibPattern};
 use space_core::{ActionAdapter, AdapterParams};
 use space_sim::AnyArm;
-use std::path::PathBuf;
 use std::time::Instant;
 
 /// Options of `space calibrate`.
@@ -35,10 +35,9 @@ pub struct CalibrateArgs {
     /// Seed of the calibration motion and the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output folder (adapter.json, with the robot, unit, controller, rate
-    /// and calibration it came from; results.json).
-    #[arg(long, default_value = "out/calibrate")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -76,8 +75,7 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
             ],
         )
     })?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    args.out.resolve("calibrate", args, &["json"])?;
     let t0 = Instant::now();
     let pb = spinner(args.trajectories as u64, "calibrating");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
@@ -100,7 +98,8 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         },
         fit: FitRecord::of(&fit),
     };
-    AdapterFile::new(adapter.clone(), Some(provenance)).save(&args.out.join("adapter.json"))?;
+    AdapterFile::new(adapter.clone(), Some(provenance))
+        .save(&args.out.dir()?.join("adapter.json"))?;
     let results = CalibrateResults {
         args,
         pairs: fit.pairs,
@@ -113,7 +112,7 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         b0: (*adapter.b0()).into(),
         wall_s: t0.elapsed().as_secs_f64(),
     };
-    if write_results(&args.out, &results, args.json)?.is_some() {
+    if write_results(args.out.dir()?, &results, args.json)?.is_some() {
         let d = adapter.w0().diagonal();
         println!(
             "Calibrated {} ({}) on {} pairs in {:.1} s.",
@@ -138,7 +137,7 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         );
         println!(
             "Wrote {}/{{adapter.json, results.json}}",
-            args.out.display()
+            args.out.dir()?.display()
         );
     }
     Ok(())

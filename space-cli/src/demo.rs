@@ -2,6 +2,7 @@
 
 use crate::flags;
 use crate::output::write_results;
+use crate::rundir::OutArgs;
 use anyhow::{Context, Result};
 use clap::Args;
 use nalgebra::Vector3;
@@ -15,10 +16,9 @@ use space_core::dataset::{ControllerInfo, DatasetWriter, Episode, EpisodeMeta, S
 use space_core::exec::{ExecMode, ExecParams, Execution, Executor};
 use space_core::linear_arm::{GoalPolicy, LinearArm};
 use space_core::{ActionAdapter, AdapterParams, Arm, CartesianDelta, Mat6, Pose, RangeSpec, Vec6};
-use std::path::PathBuf;
 
 /// Options of `space demo`.
-#[derive(Debug, Args)]
+#[derive(Debug, Args, Serialize)]
 pub struct DemoArgs {
     /// Seed for the plant's coupling, the calibration motion and the goals.
     #[arg(long, default_value_t = 0)]
@@ -33,9 +33,9 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 20,
           help = flags::help("Ticks per rollout (the time limit)", &TICKS))]
     ticks: usize,
-    /// Output folder.
-    #[arg(long, default_value = "out/demo")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -89,8 +89,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     flags::check("--sag-mm", &SAG_MM, args.sag_mm)?;
     flags::check("--goals", &GOALS, args.goals)?;
     flags::check("--ticks", &TICKS, args.ticks)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    args.out.resolve("demo", args, &["json"])?;
     let (a, c) = plant(args.seed, args.alpha, args.sag_mm);
 
     // 1. Calibration: the paper's random motion, M × K = 10 × 50.
@@ -118,7 +117,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         },
         fit: FitRecord::of(&fit),
     };
-    AdapterFile::new(adapter.clone(), Some(provenance)).save(&args.out.join("adapter.json"))?;
+    AdapterFile::new(adapter.clone(), Some(provenance))
+        .save(&args.out.dir()?.join("adapter.json"))?;
 
     // 2. The same goals through each executor.
     let goals: Vec<CartesianDelta> = (0..args.goals)
@@ -129,7 +129,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             )
         })
         .collect();
-    let mut writer = DatasetWriter::create(args.out.join("rollouts.mcap"))?;
+    let mut writer = DatasetWriter::create(args.out.dir()?.join("rollouts.mcap"))?;
     let mut modes = Vec::new();
     for (k, mode) in [
         ExecMode::Command,
@@ -167,8 +167,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         b0: (*adapter.b0()).into(),
         modes,
     };
-    if write_results(&args.out, &results, args.json)?.is_some() {
-        print_summary(args, &results, fit.rmse.max());
+    if write_results(args.out.dir()?, &results, args.json)?.is_some() {
+        print_summary(args, &results, fit.rmse.max())?;
     }
     Ok(())
 }
@@ -248,7 +248,7 @@ fn run_mode(
 
 /// The human-readable summary: the plant, the goals, one table row per
 /// executor.
-fn print_summary(args: &DemoArgs, results: &DemoResults, fit_rmse: f64) {
+fn print_summary(args: &DemoArgs, results: &DemoResults, fit_rmse: f64) -> Result<()> {
     println!(
         "Linear arm: achieves {:.0} % of each command, sags {} mm per tick; calibrated on {} pairs (fit RMSE {:.2e} m).",
         args.alpha * 100.0,
@@ -278,6 +278,7 @@ fn print_summary(args: &DemoArgs, results: &DemoResults, fit_rmse: f64) {
     }
     println!(
         "\nWrote {}/{{rollouts.mcap, adapter.json, results.json}}",
-        args.out.display()
+        args.out.dir()?.display()
     );
+    Ok(())
 }

@@ -5,6 +5,7 @@
 use crate::engine::{self, EvalOutcome, EvalSetting, ExecutorKind, Shard, SimPolicy};
 use crate::flags::{self, typed};
 use crate::output::spinner;
+use crate::rundir::OutArgs;
 use crate::sim::{adapter_setup, Robot, RobotArgs};
 use crate::usage;
 use anyhow::{Context, Result};
@@ -25,8 +26,9 @@ use std::path::{Path, PathBuf};
 /// Options of `space eval`.
 #[derive(Debug, Args, Serialize)]
 pub struct EvalArgs {
-    /// Checkpoint folder written by `space train`.
-    #[arg(long, default_value = "out/train/model")]
+    /// Checkpoint folder written by `space train` (default: the newest
+    /// dated `space train` run's).
+    #[arg(long, default_value = "out/train/latest/model")]
     model: PathBuf,
     /// The deployed robot.
     #[command(flatten)]
@@ -93,9 +95,9 @@ pub struct EvalArgs {
     /// Run only shard i of n (interleaved rollouts), e.g. `0/4`; combine with `space merge`.
     #[arg(long)]
     shard: Option<String>,
-    /// Output folder (results.json).
-    #[arg(long, default_value = "out/eval")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -638,8 +640,8 @@ fn evaluate_and_write(
     policy: &SimPolicy,
     shard: Shard,
 ) -> Result<()> {
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    args.out
+        .resolve("eval", args, &["json", "threads", "shard"])?;
     let pool = thread_pool(args.threads)?;
     let n = shard.indices(args.rollouts).len() as u64;
     let pb = spinner(n, "evaluating");
@@ -651,7 +653,7 @@ fn evaluate_and_write(
         summary: EvalSummary::of(&outcome),
         eval: outcome,
     };
-    write_results(&args.out, &results, args.json)
+    write_results(args.out.dir()?, &results, args.json)
 }
 
 pub(crate) fn write_results(out: &Path, results: &EvalResults, json: bool) -> Result<()> {

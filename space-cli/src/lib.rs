@@ -21,6 +21,7 @@
 //! | the cache of datasets, checkpoints and evaluations | [`cache`] |
 //! | the replay tracking test on either arm | [`teleop`] |
 //! | atomic `results.json` writes, progress bars | [`output`] |
+//! | where a run writes: dated folders, `latest`, `run.json`, `--overwrite` | [`rundir`] |
 //!
 //! Either robot (FR3 or UR5) is a [`space_sim::AnyArm`] /
 //! [`space_sim::AnyTaskEnv`], chosen once from the `--robot` flag.
@@ -44,6 +45,7 @@ pub mod replay;
 pub mod report;
 pub mod reproduce;
 pub mod results;
+pub mod rundir;
 pub mod selection;
 mod sim;
 pub mod teleop;

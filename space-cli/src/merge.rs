@@ -4,6 +4,7 @@
 use crate::engine::{merge_outcomes, Shard};
 use crate::eval::{EvalResults, EvalSummary};
 use crate::results::{Experiment, ReproduceResults};
+use crate::rundir::OutArgs;
 use crate::usage;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -16,9 +17,9 @@ pub struct MergeArgs {
     /// The shards' output folders (all from `record`, all from `eval`, or all from `reproduce`).
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Output folder of the merged result.
-    #[arg(long, default_value = "out/merged")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the merged results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -69,8 +70,7 @@ pub fn run(args: &MergeArgs) -> Result<()> {
         .iter()
         .map(|d| kind_of(d))
         .collect::<Result<Vec<_>>>()?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    args.out.resolve("merge", args, &["json"])?;
     match kinds[0] {
         Kind::Record => merge_record(args, &kinds),
         Kind::Eval => merge_eval(args, &kinds),
@@ -97,7 +97,7 @@ fn merge_record(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
             w[0].meta.episode_id
         );
     }
-    let file = args.out.join("episodes.mcap");
+    let file = args.out.dir()?.join("episodes.mcap");
     space_core::dataset::write_episodes(&file, &all)?;
     let summary = serde_json::json!({
         "merged_from": args.inputs,
@@ -105,7 +105,7 @@ fn merge_record(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
         "steps": all.iter().map(|e| e.len()).sum::<usize>(),
     });
     let text = serde_json::to_string_pretty(&summary)?;
-    space_core::util::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
+    space_core::util::write_atomic(&args.out.dir()?.join("results.json"), text.as_bytes())?;
     if args.json {
         println!("{text}");
     } else {
@@ -128,7 +128,7 @@ fn merge_eval(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
         summary: EvalSummary::of(&merged),
         eval: merged,
     };
-    crate::eval::write_results(&args.out, &results, args.json)
+    crate::eval::write_results(args.out.dir()?, &results, args.json)
 }
 
 /// Merge `space reproduce` shards: their experiments and plots.
@@ -151,7 +151,7 @@ fn merge_reproduce(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
                 anyhow::bail!("experiment {} appears in two shards", e.id);
             }
             for plot in &e.plots {
-                let to = args.out.join(plot);
+                let to = args.out.dir()?.join(plot);
                 if let Some(parent) = to.parent() {
                     std::fs::create_dir_all(parent)?;
                 }
@@ -172,5 +172,5 @@ fn merge_reproduce(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
         wall_s: wall,
         experiments,
     };
-    crate::reproduce::finish(&args.out, &results, args.json)
+    crate::reproduce::finish(args.out.dir()?, &results, args.json)
 }

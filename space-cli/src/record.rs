@@ -5,9 +5,10 @@
 use crate::engine::Shard;
 use crate::flags::{self, typed};
 use crate::output::write_results;
+use crate::rundir::OutArgs;
 use crate::sim::{Robot, RobotArgs, RobotFlag, ARM_FLAGS};
 use crate::usage;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 use space_core::dataset::{ChunkCompression, DatasetWriter, Episode, WriterOptions};
@@ -72,9 +73,9 @@ pub struct RecordArgs {
     #[arg(long, default_value_t = ChunkCompression::None,
           value_parser = typed::<ChunkCompression>(ChunkCompression::NAMES))]
     compression: ChunkCompression,
-    /// Output folder: episodes.mcap and results.json.
-    #[arg(long, default_value = "out/record")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -233,8 +234,8 @@ fn record_with_progress(
     args: &RecordArgs,
     config: &RecordConfig,
 ) -> Result<(Vec<Episode>, RecordStats)> {
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    args.out
+        .resolve("record", args, &["json", "threads", "shard"])?;
     let pb = indicatif::ProgressBar::new_spinner();
     pb.set_message(format!(
         "recording {} {} episodes of {}",
@@ -271,7 +272,7 @@ fn write_outputs(
     stats: &RecordStats,
 ) -> Result<()> {
     let kind = args.task;
-    let dataset = args.out.join("episodes.mcap");
+    let dataset = args.out.dir()?.join("episodes.mcap");
     let mut writer = DatasetWriter::create_with(
         &dataset,
         WriterOptions {
@@ -291,7 +292,7 @@ fn write_outputs(
         success_rate: stats.success_rate(),
         median_completion_s: stats.median_completion_s(),
     };
-    if let Some(path) = write_results(&args.out, &results, args.json)? {
+    if let Some(path) = write_results(args.out.dir()?, &results, args.json)? {
         println!(
             "Recorded {} episodes ({} steps) of {kind}: expert success {}/{} attempts, median completion {}, {:.1} s wall.",
             stats.kept,

@@ -6,10 +6,11 @@
 
 use crate::flags;
 use crate::output::{spinner, write_results};
+use crate::rundir::OutArgs;
 use crate::sim::{adapter_setup, Robot, RobotArgs};
 use crate::teleop::{record_teleop_episodes, replay_on, EpisodeResult};
 use crate::usage;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use rand::SeedableRng;
 use serde::Serialize;
@@ -47,9 +48,9 @@ pub struct ReplayArgs {
     /// Seed (waypoints, calibration, sensor noise).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output folder.
-    #[arg(long, default_value = "out/replay")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -139,7 +140,7 @@ fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec)
             .with_unit(src_unit);
             let eps = record_demos(&setup, src_robot, &src)?;
             pb.finish_and_clear();
-            write_episodes(args.out.join("recorded.mcap"), &eps)?;
+            write_episodes(args.out.dir()?.join("recorded.mcap"), &eps)?;
             eps
         }
     };
@@ -162,7 +163,7 @@ fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec)
         mean_deltas_adapter_mm: row.adapter_mm,
         episodes: &row.per_episode,
     };
-    if write_results(&args.out, &report, args.json)?.is_some() {
+    if write_results(args.out.dir()?, &report, args.json)?.is_some() {
         println!(
             "Replay of {} task demo(s) from {} on {}:",
             row.per_episode.len(),
@@ -178,7 +179,7 @@ fn run_tasks(args: &ReplayArgs, robot: Robot, spec: &space_sim::robots::ArmSpec)
             "mean: commands {:.1} mm, Δp + adapter {:.1} mm. Wrote {}/results.json",
             row.commands_mm,
             row.adapter_mm,
-            args.out.display()
+            args.out.dir()?.display()
         );
     }
     Ok(())
@@ -197,13 +198,21 @@ impl ReplayArgs {
 /// Run `space replay`.
 pub fn run(args: &ReplayArgs) -> Result<()> {
     let (robot, spec) = args.robot.spec(args.seed)?;
-    if args.dataset.is_none() {
-        flags::check("--episodes", &EPISODES, args.episodes)?;
-        flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;
+    match &args.dataset {
+        None => {
+            flags::check("--episodes", &EPISODES, args.episodes)?;
+            flags::check("--waypoints", &WAYPOINTS, args.waypoints)?;
+        }
+        // a dataset that cannot be opened fails before a run folder is made
+        Some(path) => drop(
+            std::fs::File::open(path).map_err(|e| space_core::Error::Io {
+                path: path.clone(),
+                source: e,
+            })?,
+        ),
     }
     if args.source == "tasks" {
-        std::fs::create_dir_all(&args.out)
-            .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+        args.out.resolve("replay", args, &["json"])?;
         let spec = space_sim::robots::ArmSpec {
             plant: space_sim::robots::PlantKind::Rapier,
             ..spec
@@ -211,8 +220,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         return run_tasks(args, robot, &spec);
     }
     let from = args.from.resolve();
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    args.out.resolve("replay", args, &["json"])?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
     let episodes: Vec<Episode> = match &args.dataset {
         Some(path) => read_episodes(path)?,
@@ -230,7 +238,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
                 &|| pb.inc(1),
             )?;
             pb.finish_and_clear();
-            write_episodes(args.out.join("recorded.mcap"), &eps)?;
+            write_episodes(args.out.dir()?.join("recorded.mcap"), &eps)?;
             eps
         }
     };
@@ -251,7 +259,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         },
         fit: FitRecord::of(&fit),
     };
-    AdapterFile::new(adapter, Some(provenance)).save(&args.out.join("adapter.json"))?;
+    AdapterFile::new(adapter, Some(provenance)).save(&args.out.dir()?.join("adapter.json"))?;
     pb.finish_and_clear();
     let n = results.len() as f64;
     let report = ReplayResults {
@@ -264,7 +272,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
             / n,
         episodes: results,
     };
-    if write_results(&args.out, &report, args.json)?.is_some() {
+    if write_results(args.out.dir()?, &report, args.json)?.is_some() {
         println!(
             "Replay of {} episode(s) from {} on {} ({}):",
             report.episodes.len(),
@@ -292,7 +300,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
             "mean: commands {:.1} mm, Δp + adapter {:.1} mm. Wrote {}/results.json",
             report.mean_commands_mm,
             report.mean_deltas_adapter_mm,
-            args.out.display()
+            args.out.dir()?.display()
         );
     }
     Ok(())

@@ -9,11 +9,12 @@ use crate::experiments::{self, Runner};
 use crate::output::spinner;
 use crate::preset::Preset;
 use crate::results::ReproduceResults;
+use crate::rundir::OutArgs;
 use crate::usage;
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// Options of `space reproduce`.
@@ -49,9 +50,9 @@ pub struct ReproduceArgs {
     /// output folders with `space merge`.
     #[arg(long)]
     shard: Option<String>,
-    /// Output folder (report.md, results.json, plots/, cache/).
-    #[arg(long, default_value = "out/reproduce")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print results.json on stdout.
     #[arg(long)]
     json: bool,
@@ -72,19 +73,10 @@ fn machine() -> String {
 }
 
 fn today() -> String {
-    // Days since the epoch → civil date (Howard Hinnant's algorithm).
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs()) as i64;
-    let z = secs.div_euclid(86_400) + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
+    let (y, m, d) = crate::rundir::civil(secs.div_euclid(86_400));
     format!("{y:04}-{m:02}-{d:02}")
 }
 
@@ -135,7 +127,19 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
             shard.count
         );
     }
-    let mut runner = Runner::new(&args.out, preset.clone(), args.seed, args.threads)?;
+    if let Some(t) = args.threads {
+        // before a dated folder is made for a run that cannot start
+        crate::flags::check("--threads", &space_core::range::WORKER_THREADS, t)?;
+    }
+    let out = args
+        .out
+        .resolve("reproduce", args, &["json", "threads", "only", "shard"])?;
+    let mut runner = Runner::new(&out, preset.clone(), args.seed, args.threads)?;
+    if args.out.is_dated() {
+        // dated runs share one cache beside them, so a new run re-renders
+        // what an earlier one computed instead of computing it again
+        runner = runner.with_cache_dir(out.parent().unwrap_or(&out).join("cache"));
+    }
     let pb = spinner(mine.len() as u64, "reproducing");
     pb.enable_steady_tick(Duration::from_millis(250));
     runner = runner.with_progress(pb);
@@ -155,7 +159,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         wall_s: t0.elapsed().as_secs_f64(),
         experiments: done,
     };
-    finish(&args.out, &results, args.json)
+    finish(args.out.dir()?, &results, args.json)
 }
 
 /// Write results.json and report.md for `results`, and say so (or print

@@ -5,6 +5,7 @@ use crate::eval::ROLLOUTS;
 use crate::flags;
 use crate::output::spinner;
 use crate::plot::SuccessPoint;
+use crate::rundir::OutArgs;
 use crate::selection::{Best, BestKeeper, ValidationInfo, Validator, SELECTION_RULE};
 use crate::usage;
 use anyhow::{Context, Result};
@@ -81,11 +82,9 @@ pub struct TrainArgs {
     /// of the same configuration.
     #[arg(long)]
     restart: bool,
-    /// Output folder: the checkpoint goes to OUT/model (the best validated
-    /// one to OUT/model-best), results to OUT/results.json, the loss and
-    /// validation curves to OUT/curves.svg.
-    #[arg(long, default_value = "out/train")]
-    out: PathBuf,
+    #[command(flatten)]
+    #[serde(skip)]
+    out: OutArgs,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -220,9 +219,12 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         .first()
         .and_then(|s| s.episodes.first())
         .map(|e| e.meta.clone());
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
-    let model_dir = args.out.join("model");
+    args.out.resolve(
+        "train",
+        args,
+        &["json", "threads", "restart", "checkpoint_every"],
+    )?;
+    let model_dir = args.out.dir()?.join("model");
     let (mut trainer, resumed) = match resumable(&model_dir, &config, args.restart) {
         Some(()) => match Trainer::resume(&model_dir, sources.clone()) {
             Ok(t) => {
@@ -255,9 +257,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         )?),
     };
     let mut keeper = if resumed {
-        BestKeeper::resumed(&args.out, &trainer)?
+        BestKeeper::resumed(args.out.dir()?, &trainer)?
     } else {
-        BestKeeper::fresh(&args.out)?
+        BestKeeper::fresh(args.out.dir()?)?
     };
     let pb = spinner(args.epochs as u64, "training");
     pb.set_position(trainer.epoch() as u64);
@@ -317,7 +319,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     if saved_at != Some(trainer.epoch()) {
         save(&trainer)?;
     }
-    let plot = args.out.join(CURVES_SVG);
+    let plot = args.out.dir()?.join(CURVES_SVG);
     write_curves(&plot, &history)?;
     let best = keeper.best().cloned();
     #[derive(Serialize)]
@@ -348,7 +350,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         val_unexplained_variance: unexplained,
         history: &history,
     })?;
-    let path = args.out.join("results.json");
+    let path = args.out.dir()?.join("results.json");
     space_core::util::write_atomic(&path, json.as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))?;
     if args.json {

@@ -377,3 +377,73 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
     let m = json(&dir.path().join("m/results.json"));
     assert_same_experiments(&r, &m, &["id", "numbers"]);
 }
+
+/// Runs without `--out` are kept: each gets a dated folder with its
+/// `run.json`, `latest` follows the newest, and `eval` with no flags reads
+/// the newest `train` run's model. An explicit `--out` holding another
+/// configuration is refused (exit 2) unless `--overwrite`.
+#[test]
+fn runs_without_out_are_kept_in_dated_folders_and_eval_reads_the_latest_train() {
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets-sample/fr3-pnp-box");
+    let cwd = tempfile::tempdir().unwrap();
+    let train = |extra: &[&str]| {
+        space()
+            .current_dir(cwd.path())
+            .args([
+                "train",
+                "--epochs",
+                "1",
+                "--steps-per-epoch",
+                "2",
+                "--source",
+            ])
+            .arg(&sample)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    ok(train(&[]));
+    ok(train(&["--tag", "second"]));
+    let runs = cwd.path().join("out/train");
+    let mut dated: Vec<String> = std::fs::read_dir(&runs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "latest")
+        .collect();
+    dated.sort();
+    assert_eq!(dated.len(), 2, "{dated:?}");
+    assert!(dated[1].ends_with("-second"), "{dated:?}");
+    for d in &dated {
+        assert!(runs.join(d).join("model/model.json").exists(), "{d}");
+        assert!(runs.join(d).join("results.json").exists(), "{d}");
+        assert_eq!(json(&runs.join(d).join("run.json"))["command"], "train");
+    }
+    assert_eq!(
+        std::fs::canonicalize(runs.join("latest")).unwrap(),
+        std::fs::canonicalize(runs.join(&dated[1])).unwrap()
+    );
+    ok(space()
+        .current_dir(cwd.path())
+        .args(["eval", "--rollouts", "2", "--threads", "2"])
+        .output()
+        .unwrap());
+    let evals = cwd.path().join("out/eval/latest/results.json");
+    assert!(evals.exists());
+    assert_eq!(
+        json(&cwd.path().join("out/eval/latest/run.json"))["args"]["model"],
+        "out/train/latest/model"
+    );
+
+    let mine = cwd.path().join("mine");
+    let mine = mine.to_str().unwrap();
+    ok(train(&["--out", mine]));
+    let refused = train(&["--out", mine, "--seed", "3"]);
+    assert_eq!(refused.status.code(), Some(2));
+    let err = stderr(&refused);
+    assert!(
+        err.contains("holds a different `train` run (--seed 0 → 3)") && err.contains("--overwrite"),
+        "{err}"
+    );
+    ok(train(&["--out", mine, "--seed", "3", "--overwrite"]));
+    assert_eq!(json(&Path::new(mine).join("run.json"))["args"]["seed"], 3);
+}

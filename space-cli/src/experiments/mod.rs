@@ -115,6 +115,14 @@ impl Runner {
         })
     }
 
+    /// Keep the cache in `dir` instead of `OUT/cache` (shared by several
+    /// output folders: `space reproduce` without `--out` keeps one cache
+    /// for all its dated runs).
+    pub fn with_cache_dir(mut self, dir: impl AsRef<Path>) -> Self {
+        self.cache = Cache::in_dir(dir.as_ref(), self.pool.current_num_threads());
+        self
+    }
+
     /// Report progress on `pb` (hidden by default).
     pub fn with_progress(mut self, pb: ProgressBar) -> Self {
         self.progress = pb;
