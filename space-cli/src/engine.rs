@@ -379,6 +379,104 @@ impl Shard {
         Ok(Self { index, count })
     }
 
+    /// `--shard`'s value: `i/n`, or `auto` / `auto/N` to read the index
+    /// (and count) that the cluster's scheduler set in the environment,
+    /// looked up with `env`:
+    ///
+    /// - a Slurm job array (`sbatch --array=…`): the index is
+    ///   (`SLURM_ARRAY_TASK_ID` − `SLURM_ARRAY_TASK_MIN`) /
+    ///   `SLURM_ARRAY_TASK_STEP` (min 0 and step 1 where unset), the count
+    ///   `SLURM_ARRAY_TASK_COUNT` (`auto/N` must agree with it);
+    /// - a Kubernetes Indexed Job: the index is `JOB_COMPLETION_INDEX`, the
+    ///   count the job's `completions`, given as `auto/N` (Kubernetes does
+    ///   not set it).
+    ///
+    /// The error is the message to show.
+    ///
+    /// ```
+    /// use space_cli::engine::Shard;
+    /// let slurm = |k: &str| match k {
+    ///     "SLURM_ARRAY_TASK_ID" => Some("3".to_string()),
+    ///     "SLURM_ARRAY_TASK_MIN" => Some("1".to_string()),
+    ///     "SLURM_ARRAY_TASK_COUNT" => Some("3".to_string()),
+    ///     _ => None,
+    /// };
+    /// assert_eq!(Shard::from_flag("auto", &slurm), Ok(Shard { index: 2, count: 3 }));
+    /// let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "0".to_string());
+    /// assert_eq!(Shard::from_flag("auto/4", &k8s), Ok(Shard { index: 0, count: 4 }));
+    /// ```
+    pub fn from_flag(
+        s: &str,
+        env: &dyn Fn(&str) -> Option<String>,
+    ) -> std::result::Result<Self, String> {
+        let Some(rest) = s.strip_prefix("auto") else {
+            return Self::parse(s);
+        };
+        let given: Option<usize> = match rest {
+            "" => None,
+            r => Some(
+                r.strip_prefix('/')
+                    .and_then(|n| n.trim().parse().ok())
+                    .filter(|&n| n > 0)
+                    .ok_or_else(|| format!("--shard `{s}`: use auto or auto/N with N ≥ 1"))?,
+            ),
+        };
+        let number = |name: &str| -> std::result::Result<Option<usize>, String> {
+            env(name)
+                .map(|v| {
+                    v.trim()
+                        .parse::<usize>()
+                        .map_err(|_| format!("--shard {s}: {name}=`{v}` is not a count"))
+                })
+                .transpose()
+        };
+        let (index, count) = if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+            let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let step = number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+            let offset = id
+                .checked_sub(min)
+                .filter(|o| o % step == 0)
+                .ok_or_else(|| {
+                    format!(
+                        "--shard {s}: SLURM_ARRAY_TASK_ID {id} is not MIN {min} + k × STEP {step}"
+                    )
+                })?;
+            let count = match (number("SLURM_ARRAY_TASK_COUNT")?, given) {
+                (Some(c), Some(n)) if c != n => {
+                    return Err(format!(
+                    "--shard {s}: the Slurm array has {c} tasks (SLURM_ARRAY_TASK_COUNT), not {n}"
+                ))
+                }
+                (Some(c), _) | (None, Some(c)) => c,
+                (None, None) => {
+                    return Err(format!(
+                        "--shard {s}: SLURM_ARRAY_TASK_COUNT is not set: use --shard auto/N"
+                    ))
+                }
+            };
+            (offset / step, count)
+        } else if let Some(index) = number("JOB_COMPLETION_INDEX")? {
+            let count = given.ok_or_else(|| {
+                format!(
+                    "--shard {s}: a Kubernetes Indexed Job does not say its size: use \
+                     --shard auto/N with N its completions"
+                )
+            })?;
+            (index, count)
+        } else {
+            return Err(format!(
+                "--shard {s}: neither SLURM_ARRAY_TASK_ID (a Slurm job array) nor \
+                 JOB_COMPLETION_INDEX (a Kubernetes Indexed Job) is set; use --shard i/n"
+            ));
+        };
+        if index >= count {
+            return Err(format!(
+                "--shard {s}: index {index} is not below the count {count}"
+            ));
+        }
+        Ok(Self { index, count })
+    }
+
     /// This shard's items out of `0..total` (every n-th from i).
     pub fn indices(&self, total: usize) -> Vec<usize> {
         (self.index..total).step_by(self.count).collect()
@@ -656,6 +754,55 @@ pub fn merge_outcomes(mut parts: Vec<EvalOutcome>) -> Result<EvalOutcome> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An environment of `vars`.
+    fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |k| {
+            vars.iter()
+                .find(|(n, _)| *n == k)
+                .map(|(_, v)| v.to_string())
+        }
+    }
+
+    #[test]
+    fn auto_shards_read_slurm_arrays_and_kubernetes_indexed_jobs() {
+        let shard = |s: &str, vars: &[(&str, &str)]| Shard::from_flag(s, &env(vars));
+        let at = |index, count| Ok(Shard { index, count });
+        // i/n as before, whatever the environment says
+        assert_eq!(shard("1/4", &[("SLURM_ARRAY_TASK_ID", "0")]), at(1, 4));
+        // sbatch --array=0-2
+        let slurm = [
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ];
+        assert_eq!(shard("auto", &slurm), at(2, 3));
+        assert_eq!(shard("auto/3", &slurm), at(2, 3));
+        let e = shard("auto/4", &slurm).unwrap_err();
+        assert!(e.contains("has 3 tasks"), "{e}");
+        // sbatch --array=1-7:3 (ids 1, 4, 7)
+        let stepped = [
+            ("SLURM_ARRAY_TASK_ID", "7"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_STEP", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ];
+        assert_eq!(shard("auto", &stepped), at(2, 3));
+        // a Kubernetes Indexed Job needs its size
+        let k8s = [("JOB_COMPLETION_INDEX", "3")];
+        assert_eq!(shard("auto/4", &k8s), at(3, 4));
+        assert!(shard("auto", &k8s).unwrap_err().contains("auto/N"));
+        assert!(shard("auto/3", &k8s).unwrap_err().contains("not below"));
+        // neither, or nonsense
+        assert!(shard("auto", &[])
+            .unwrap_err()
+            .contains("neither SLURM_ARRAY_TASK_ID"));
+        assert!(shard("auto/0", &k8s).is_err());
+        assert!(shard("autox", &k8s).is_err());
+        assert!(shard("auto", &[("SLURM_ARRAY_TASK_ID", "x")])
+            .unwrap_err()
+            .contains("not a count"));
+    }
 
     #[test]
     fn offline_rls_runs_rls_with_the_settings_forgetting_or_the_default() {

@@ -93,6 +93,9 @@ pub struct EvalArgs {
     #[arg(long, help = flags::help("Worker threads; default: all cores", &WORKER_THREADS))]
     threads: Option<usize>,
     /// Run only shard i of n (interleaved rollouts), e.g. `0/4`; combine with `space merge`.
+    /// `auto` reads it from a Slurm job array (SLURM_ARRAY_TASK_ID, _MIN,
+    /// _COUNT), `auto/N` from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX,
+    /// N its completions); see deploy/.
     #[arg(long)]
     shard: Option<String>,
     #[command(flatten)]
@@ -407,7 +410,7 @@ fn check_flags(args: &EvalArgs) -> Result<CheckedFlags> {
         usage!("--execute must be at least 1");
     }
     let shard = match &args.shard {
-        Some(s) => match Shard::parse(s) {
+        Some(s) => match Shard::from_flag(s, &|k| std::env::var(k).ok()) {
             Ok(s) => s,
             Err(e) => usage!("{e}"),
         },

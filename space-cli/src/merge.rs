@@ -63,6 +63,51 @@ fn read<T: serde::de::DeserializeOwned>(dir: &Path) -> Result<T> {
     serde_json::from_str(&text).with_context(|| format!("cannot parse {}", p.display()))
 }
 
+/// Check that the folders `inputs` hold every shard of one cut exactly
+/// once (from the `shard` each results.json records; folders without one
+/// are not checked).
+fn check_shards(inputs: &[PathBuf]) -> Result<()> {
+    let mut shards = Vec::new();
+    for d in inputs {
+        let Ok(v) = read::<serde_json::Value>(d) else {
+            continue;
+        };
+        if let Some(s) = v.get("shard") {
+            let s: Shard = serde_json::from_value(s.clone())
+                .with_context(|| format!("{}: unreadable shard", d.display()))?;
+            shards.push((s, d));
+        }
+    }
+    let Some(&(first, _)) = shards.first() else {
+        return Ok(());
+    };
+    if shards.len() < inputs.len() || first.count == 1 {
+        return Ok(());
+    }
+    if let Some((s, d)) = shards.iter().find(|(s, _)| s.count != first.count) {
+        usage!(
+            "{} is shard {}/{} but {} is shard {}/{}: merge the shards of one run",
+            d.display(),
+            s.index,
+            s.count,
+            shards[0].1.display(),
+            first.index,
+            first.count
+        );
+    }
+    for i in 0..first.count {
+        match shards.iter().filter(|(s, _)| s.index == i).count() {
+            0 => usage!(
+                "shard {i}/{} is missing: merge every shard of the run",
+                first.count
+            ),
+            1 => {}
+            _ => usage!("shard {i}/{} is given twice", first.count),
+        }
+    }
+    Ok(())
+}
+
 /// Run `space merge`.
 pub fn run(args: &MergeArgs) -> Result<()> {
     let kinds = args
@@ -70,6 +115,7 @@ pub fn run(args: &MergeArgs) -> Result<()> {
         .iter()
         .map(|d| kind_of(d))
         .collect::<Result<Vec<_>>>()?;
+    check_shards(&args.inputs)?;
     args.out.resolve("merge", args, &["json"])?;
     match kinds[0] {
         Kind::Record => merge_record(args, &kinds),

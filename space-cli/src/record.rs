@@ -67,6 +67,9 @@ pub struct RecordArgs {
     #[arg(long, help = flags::help("Worker threads; default: all cores", &WORKER_THREADS))]
     threads: Option<usize>,
     /// Record only shard i of n of the episodes, e.g. `0/4`; combine with `space merge`.
+    /// `auto` reads it from a Slurm job array (SLURM_ARRAY_TASK_ID, _MIN,
+    /// _COUNT), `auto/N` from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX,
+    /// N its completions); see deploy/.
     #[arg(long)]
     shard: Option<String>,
     /// MCAP chunk compression: none (fastest to read), lz4 or zstd (smallest).
@@ -153,7 +156,7 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
         seed: args.fleet_seed,
     };
     let shard = match &args.shard {
-        Some(s) => match Shard::parse(s) {
+        Some(s) => match Shard::from_flag(s, &|k| std::env::var(k).ok()) {
             Ok(s) => s,
             Err(e) => usage!("{e}"),
         },

@@ -48,6 +48,9 @@ pub struct ReproduceArgs {
     threads: Option<usize>,
     /// Run only shard i of n of the experiments, e.g. `0/4`; combine the
     /// output folders with `space merge`.
+    /// `auto` reads it from a Slurm job array (SLURM_ARRAY_TASK_ID, _MIN,
+    /// _COUNT), `auto/N` from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX,
+    /// N its completions); see deploy/.
     #[arg(long)]
     shard: Option<String>,
     #[command(flatten)]
@@ -106,7 +109,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         }
     }
     let shard = match &args.shard {
-        Some(s) => match Shard::parse(s) {
+        Some(s) => match Shard::from_flag(s, &|k| std::env::var(k).ok()) {
             Ok(s) => s,
             Err(e) => usage!("{e}"),
         },

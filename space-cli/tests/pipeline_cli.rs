@@ -356,26 +356,6 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
     assert!(t1.elapsed() < first, "{:?} vs {first:?}", t1.elapsed());
     let again = json(&out.join("results.json"));
     assert_same_experiments(&r, &again, &["numbers", "claims"]);
-    // Shards of the experiments merge into the same report.
-    let (s0, s1) = (dir.path().join("s0"), dir.path().join("s1"));
-    for (i, d) in [&s0, &s1].iter().enumerate() {
-        ok(space()
-            .args(["reproduce", "--smoke", "--only", "raw", "--only", "payload"])
-            .args(["--shard", &format!("{i}/2"), "--out"])
-            .arg(d)
-            .output()
-            .unwrap());
-    }
-    ok(space()
-        .arg("merge")
-        .arg(&s1)
-        .arg(&s0)
-        .arg("--out")
-        .arg(dir.path().join("m"))
-        .output()
-        .unwrap());
-    let m = json(&dir.path().join("m/results.json"));
-    assert_same_experiments(&r, &m, &["id", "numbers"]);
 }
 
 /// Runs without `--out` are kept: each gets a dated folder with its
@@ -446,4 +426,80 @@ fn runs_without_out_are_kept_in_dated_folders_and_eval_reads_the_latest_train() 
     );
     ok(train(&["--out", mine, "--seed", "3", "--overwrite"]));
     assert_eq!(json(&Path::new(mine).join("run.json"))["args"]["seed"], 3);
+}
+
+/// `deploy/slurm/space-array.sh` run as the three tasks of a simulated
+/// Slurm job array (`sbatch --array=1-3`: the variables Slurm sets, the
+/// tasks at once), then `deploy/merge.sh`: the merged `reproduce` equals
+/// the unsharded run. Merging two of the three shards is refused.
+#[test]
+fn a_reproduce_fanned_out_as_a_slurm_array_of_3_and_merged_equals_the_unsharded_run() {
+    let deploy = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy");
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let flags = [
+        "--smoke", "--only", "raw", "--only", "rate", "--only", "payload",
+    ];
+    // one thread, as each array task below (training is bit-identical
+    // for a given thread count)
+    ok(space()
+        .arg("reproduce")
+        .args(flags)
+        .args(["--threads", "1", "--out"])
+        .arg(dir.path().join("whole"))
+        .output()
+        .unwrap());
+    let script = |name: &str| {
+        let mut c = std::process::Command::new("bash");
+        c.arg(deploy.join(name))
+            .env("RUN", &run)
+            .env("SPACE", env!("CARGO_BIN_EXE_space"));
+        c
+    };
+    let tasks: Vec<_> = (1..=3)
+        .map(|id| {
+            script("slurm/space-array.sh")
+                .arg("reproduce")
+                .args(flags)
+                .env("SLURM_ARRAY_TASK_ID", id.to_string())
+                .env("SLURM_ARRAY_TASK_MIN", "1")
+                .env("SLURM_ARRAY_TASK_COUNT", "3")
+                .env("SLURM_CPUS_PER_TASK", "1")
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for t in tasks {
+        ok(t.wait_with_output().unwrap());
+    }
+    for id in 1..=3 {
+        let shard = json(&run.join(format!("shard-{id}/results.json")));
+        assert_eq!(
+            shard["experiments"].as_array().unwrap().len(),
+            1,
+            "shard {id}"
+        );
+        assert_eq!(shard["shard"]["index"], id - 1);
+    }
+    ok(script("merge.sh").output().unwrap());
+    let whole = json(&dir.path().join("whole/results.json"));
+    let merged = json(&run.join("merged/results.json"));
+    assert_same_experiments(&whole, &merged, &["id", "numbers", "claims", "rows"]);
+    // a shard missing is refused, naming it
+    let partial = space()
+        .arg("merge")
+        .arg(run.join("shard-1"))
+        .arg(run.join("shard-3"))
+        .arg("--out")
+        .arg(dir.path().join("partial"))
+        .output()
+        .unwrap();
+    assert_eq!(partial.status.code(), Some(2));
+    assert!(
+        stderr(&partial).contains("shard 1/3 is missing"),
+        "{}",
+        stderr(&partial)
+    );
 }
