@@ -115,6 +115,7 @@ pub(crate) fn episode_json_schema() -> String {
         "properties": {
             "format_version": {"type": "integer", "description": "Layout version of the file (1)."},
             "step_count": {"type": "integer", "minimum": 0, "description": "Number of /step messages of this episode, all written before this message."},
+            "log_time_ns": {"type": "array", "items": {"type": "integer", "minimum": 0}, "minItems": 2, "maxItems": 2, "description": "Log times of the episode's first and last step on the file's one timeline, ns (absent in files written before 2026-12-17)."},
             "meta": {
                 "type": "object",
                 "properties": {

@@ -31,10 +31,20 @@
 //! its index in the episode, and that of an episode message the episode's
 //! index in the file, so a lost step or episode is noticed.
 //!
-//! Episodes are grouped by file order (each step also carries its
-//! `episode_id`). Timestamps are the recording's own clock, so episodes may
-//! overlap in time: third-party readers should iterate in file order (Python:
-//! `iter_decoded_messages(log_time_order=False)`) or group by `episode_id`.
+//! Episodes are grouped by file order, and each step also carries its
+//! `episode_id`. **The file has one timeline:** the first episode's log
+//! times are its steps' timestamps, and each later episode starts
+//! [`EPISODE_GAP_NS`] (1 s) after the previous one's last step, its steps
+//! keeping their spacing. So 50 episodes play one after the other in a
+//! viewer instead of stacking on one 12 s span. The step message's own
+//! `timestamp_ns` stays the recording's clock (what [`read_episodes`]
+//! returns); the pose channel's `timestamp` is the log time, so the 3-D
+//! panel follows the timeline. Each episode's range is in its episode
+//! message (`log_time_ns: [first, last]`) and in an MCAP metadata record
+//! named `episode <id>` (`episode_id`, `log_time_start_ns`,
+//! `log_time_end_ns`, `steps`, `robot`, `task`), which viewers list. Files
+//! written before 2026-12-17 have the recording's clock as log time and no
+//! ranges; they read the same.
 //!
 //! # Integrity
 //!
@@ -90,7 +100,7 @@ pub use format::{
 #[cfg(feature = "mcap")]
 pub use reader::{read_episodes, read_episodes_partial, EpisodeReader, PartialRead};
 #[cfg(feature = "mcap")]
-pub use writer::{write_episodes, ChunkCompression, DatasetWriter, WriterOptions};
+pub use writer::{write_episodes, ChunkCompression, DatasetWriter, WriterOptions, EPISODE_GAP_NS};
 
 /// Where an episode's motion came from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

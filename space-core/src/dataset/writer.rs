@@ -112,8 +112,16 @@ pub struct DatasetWriter {
     episodes: u64,
     /// Ids of the episodes written so far (they must be unique in a file).
     ids: std::collections::HashSet<u64>,
+    /// Log time of the next episode's first step, ns (`None` before the
+    /// first episode, which keeps its own clock).
+    next_log_ns: Option<u64>,
     failed: bool,
 }
+
+/// Log-time gap between one episode's last step and the next one's first,
+/// ns: episodes follow each other on the file's one timeline, a second
+/// apart so that a viewer shows where one ends.
+pub const EPISODE_GAP_NS: u64 = 1_000_000_000;
 
 impl std::fmt::Debug for DatasetWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -179,6 +187,7 @@ impl DatasetWriter {
             pose_buf: Vec::with_capacity(128),
             episodes: 0,
             ids: std::collections::HashSet::new(),
+            next_log_ns: None,
             failed: false,
         };
         // From here on, dropping `this` on an error removes the temporary file.
@@ -310,9 +319,11 @@ impl DatasetWriter {
             return Err(self.invalid("an earlier write to this dataset failed".into()));
         }
         self.validate(episode)?;
+        let (first, last) = self.log_times(episode);
         let meta_json = serde_json::to_vec(&EpisodeMessageRef {
             format_version: FORMAT_VERSION,
             step_count: episode.steps.len() as u64,
+            log_time_ns: [first, last],
             meta: &episode.meta,
         })
         .map_err(|source| Error::Json {
@@ -326,9 +337,30 @@ impl DatasetWriter {
         result
     }
 
+    /// The log times of `episode`'s first and last steps on the file's one
+    /// timeline: the first episode keeps its own clock, each later one
+    /// starts [`EPISODE_GAP_NS`] after the previous one's last step, and a
+    /// step's log time is its episode's start plus its time since the
+    /// episode's first step (its start twice for an episode without steps).
+    fn log_times(&self, episode: &Episode) -> (u64, u64) {
+        let Some(t0) = episode.steps.first().map(|s| s.timestamp_ns) else {
+            let t = self.next_log_ns.unwrap_or(0);
+            return (t, t);
+        };
+        let start = self.next_log_ns.unwrap_or(t0);
+        let end = episode
+            .steps
+            .iter()
+            .map(|s| s.timestamp_ns)
+            .max()
+            .unwrap_or(t0);
+        (start, start.saturating_add(end.saturating_sub(t0)))
+    }
+
     fn write_records(&mut self, episode: &Episode, meta_json: &[u8]) -> Result<()> {
         let path = self.path.clone();
         let err = |e| mcap_err(&path, "writing an episode", e);
+        let (first, last) = self.log_times(episode);
         let Some(w) = self.writer.as_mut() else {
             return Err(Error::Dataset {
                 path: path.clone(),
@@ -337,7 +369,8 @@ impl DatasetWriter {
         };
         let id = episode.meta.episode_id;
         for (i, step) in episode.steps.iter().enumerate() {
-            let t = step.timestamp_ns;
+            let t0 = episode.steps[0].timestamp_ns;
+            let t = first.saturating_add(step.timestamp_ns.saturating_sub(t0));
             format::encode_step(&mut self.step_buf, id, step);
             let header = MessageHeader {
                 channel_id: self.step_channel,
@@ -355,19 +388,33 @@ impl DatasetWriter {
             w.write_to_known_channel(&header, &self.pose_buf)
                 .map_err(err)?;
         }
-        let t = episode.steps.last().map_or(0, |s| s.timestamp_ns);
         let header = MessageHeader {
             channel_id: self.episode_channel,
             sequence: self.episodes as u32,
-            log_time: t,
-            publish_time: t,
+            log_time: last,
+            publish_time: last,
         };
         w.write_to_known_channel(&header, meta_json).map_err(err)?;
         // Close the chunk: the episode is now complete on disk (in the OS's
         // buffers; `finish` syncs).
         w.flush().map_err(err)?;
+        // Per-episode metadata a viewer can list: the episode's time range
+        // on the file's timeline.
+        let metadata = mcap::records::Metadata {
+            name: format!("episode {id}"),
+            metadata: BTreeMap::from([
+                ("episode_id".to_string(), id.to_string()),
+                ("log_time_start_ns".to_string(), first.to_string()),
+                ("log_time_end_ns".to_string(), last.to_string()),
+                ("steps".to_string(), episode.steps.len().to_string()),
+                ("robot".to_string(), episode.meta.robot.clone()),
+                ("task".to_string(), episode.meta.task.clone()),
+            ]),
+        };
+        w.write_metadata(&metadata).map_err(err)?;
         self.episodes += 1;
         self.ids.insert(id);
+        self.next_log_ns = Some(last.saturating_add(EPISODE_GAP_NS));
         Ok(())
     }
 
@@ -442,6 +489,7 @@ impl Drop for DatasetWriter {
 struct EpisodeMessageRef<'a> {
     format_version: u32,
     step_count: u64,
+    log_time_ns: [u64; 2],
     meta: &'a EpisodeMeta,
 }
 

@@ -640,3 +640,92 @@ fn compression_names_round_trip() {
     }
     assert!("rar".parse::<ChunkCompression>().is_err());
 }
+
+/// Episodes whose clocks all restart at 0 play one after the other: each
+/// starts `EPISODE_GAP_NS` after the previous one's last step, with its
+/// steps' spacing kept, on the steps, the poses and the episode messages;
+/// each episode's range is in its message and in a metadata record; the
+/// steps read back with their own timestamps.
+#[test]
+fn episodes_follow_each_other_on_one_timeline() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let period = 66_666_667u64;
+    let eps: Vec<Episode> = (0..3)
+        .map(|i| {
+            let mut e = robot_episode(&mut rng, 20 + i, 4 + i as usize, 2);
+            for (k, s) in e.steps.iter_mut().enumerate() {
+                s.timestamp_ns = k as u64 * period;
+            }
+            e
+        })
+        .collect();
+    let dir = temp();
+    let path = dir.path().join("timeline.mcap");
+    write_episodes(&path, &eps).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut by_topic: BTreeMap<String, Vec<(u64, u64)>> = BTreeMap::new();
+    let mut messages = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let (sec, nsec) = if m.channel.topic == POSE_TOPIC {
+            let (s, n, _, _) = decode_pose_in_frame(&m.data).unwrap();
+            (s as u64, n as u64)
+        } else {
+            (0, 0)
+        };
+        by_topic
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, sec * 1_000_000_000 + nsec));
+        if m.channel.topic == EPISODE_TOPIC {
+            messages.push(serde_json::from_slice::<serde_json::Value>(&m.data).unwrap());
+        }
+    }
+    // the expected log times: episode 0 at 0, 3 periods; episode 1 one gap
+    // later, 4 periods; episode 2 …
+    let mut want = Vec::new();
+    let mut start = 0;
+    let mut ranges = Vec::new();
+    for e in &eps {
+        let n = e.steps.len() as u64;
+        want.extend((0..n).map(|k| start + k * period));
+        let end = start + (n - 1) * period;
+        ranges.push((start, end));
+        start = end + EPISODE_GAP_NS;
+    }
+    let log = |topic: &str| -> Vec<u64> { by_topic[topic].iter().map(|m| m.0).collect() };
+    assert_eq!(log(STEP_TOPIC), want);
+    assert_eq!(log(POSE_TOPIC), want);
+    let pose_stamps: Vec<u64> = by_topic[POSE_TOPIC].iter().map(|m| m.1).collect();
+    assert_eq!(pose_stamps, want, "the pose's own stamp is its log time");
+    assert_eq!(
+        log(EPISODE_TOPIC),
+        ranges.iter().map(|r| r.1).collect::<Vec<_>>()
+    );
+    for (m, r) in messages.iter().zip(&ranges) {
+        assert_eq!(m["log_time_ns"], serde_json::json!([r.0, r.1]));
+    }
+    // the metadata records name each episode's range
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut found = Vec::new();
+    for idx in &summary.metadata_indexes {
+        let md = mcap::read::metadata(&bytes, idx).unwrap();
+        found.push((
+            md.name.clone(),
+            md.metadata["episode_id"].clone(),
+            md.metadata["log_time_start_ns"].parse::<u64>().unwrap(),
+            md.metadata["log_time_end_ns"].parse::<u64>().unwrap(),
+        ));
+    }
+    let expected: Vec<_> = eps
+        .iter()
+        .zip(&ranges)
+        .map(|(e, r)| {
+            let id = e.meta.episode_id;
+            (format!("episode {id}"), id.to_string(), r.0, r.1)
+        })
+        .collect();
+    assert_eq!(found, expected);
+    // the steps keep their own clock
+    assert_episodes_bits_eq(&read_episodes(&path).unwrap(), &eps);
+}
