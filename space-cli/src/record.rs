@@ -15,7 +15,7 @@ use space_core::dataset::{ChunkCompression, DatasetWriter, Episode, WriterOption
 use space_core::range::WORKER_THREADS;
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{
-    record, Fleet, LayoutMode, Perturbations, RecordConfig, RecordStats, Source,
+    record_observed, Fleet, LayoutMode, Perturbations, RecordConfig, RecordStats, Source,
 };
 use space_sim::tasks::{TaskConfig, TaskKind};
 use std::path::{Path, PathBuf};
@@ -239,10 +239,17 @@ fn record_with_progress(
 ) -> Result<(Vec<Episode>, RecordStats)> {
     args.out
         .resolve("record", args, &["json", "threads", "shard"])?;
-    let pb = indicatif::ProgressBar::new_spinner();
+    // successful demos of the episodes asked for, with the attempts (the
+    // expert's failures are retried) and the time left
+    let pb = indicatif::ProgressBar::new(config.episodes as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:30}] {pos}/{len} demos, {prefix} attempts ({elapsed}, ETA {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     pb.set_message(format!(
-        "recording {} {} episodes of {}",
-        config.episodes,
+        "recording {} {}",
         if args.robot.robot == RobotFlag::Hand {
             "hand-held".to_string()
         } else {
@@ -250,8 +257,16 @@ fn record_with_progress(
         },
         args.task
     ));
+    pb.set_prefix("0");
     pb.enable_steady_tick(Duration::from_millis(200));
-    let (episodes, stats) = record(config)?;
+    let attempts = std::sync::atomic::AtomicU64::new(0);
+    let (episodes, stats) = record_observed(config, &|ok| {
+        let n = attempts.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        pb.set_prefix(n.to_string());
+        if ok && pb.position() < config.episodes as u64 {
+            pb.inc(1);
+        }
+    })?;
     pb.finish_and_clear();
     if episodes.len() < config.episodes {
         anyhow::bail!(

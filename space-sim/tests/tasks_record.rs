@@ -3,7 +3,9 @@
 //! count); fleets and hand-held recordings.
 
 use space_core::dataset::{read_episodes, SourceKind};
-use space_sim::tasks::record::{record, record_to_file, Fleet, LayoutMode, RecordConfig, Source};
+use space_sim::tasks::record::{
+    record, record_observed, record_to_file, Fleet, LayoutMode, RecordConfig, Source,
+};
 use space_sim::tasks::{TaskConfig, TaskKind, TaskObs};
 
 fn config(episodes: usize) -> RecordConfig {
@@ -34,12 +36,25 @@ fn recorded_episodes_round_trip_and_are_deterministic() {
             );
         }
     }
-    let (threaded, _) = record(&RecordConfig {
-        threads: 2,
-        ..cfg.clone()
-    })
+    // observed on two threads: every attempt is reported once, with its outcome
+    let (attempts, successes) = (
+        std::sync::atomic::AtomicUsize::new(0),
+        std::sync::atomic::AtomicUsize::new(0),
+    );
+    let (threaded, tstats) = record_observed(
+        &RecordConfig {
+            threads: 2,
+            ..cfg.clone()
+        },
+        &|ok| {
+            attempts.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            successes.fetch_add(usize::from(ok), std::sync::atomic::Ordering::Relaxed);
+        },
+    )
     .unwrap();
     assert_eq!(threaded, again, "independent of the thread count");
+    assert_eq!(attempts.into_inner(), tstats.attempted);
+    assert_eq!(successes.into_inner(), tstats.succeeded);
     let ep = &back[0];
     let m = &ep.meta;
     assert_eq!(

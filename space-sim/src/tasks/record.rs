@@ -673,6 +673,7 @@ fn run_attempts<E, F>(
     range: std::ops::Range<usize>,
     units: Option<&[HardwareUnit]>,
     make: &F,
+    on_attempt: &(dyn Fn(bool) + Sync),
 ) -> Result<Vec<Attempt>>
 where
     E: Embodiment,
@@ -696,6 +697,7 @@ where
             }
             let mut expert = Expert::new(config.task.kind, expert_for(config, seed));
             let ep = rollout_expert_perturbed(env, &mut expert, i as u64, config.perturb)?;
+            on_attempt(ep.meta.success == Some(true));
             out.push((i, ep, env.elapsed_s()));
         }
         Ok(out)
@@ -754,6 +756,7 @@ fn record_with<E, F>(
     config: &RecordConfig,
     units: Option<&[HardwareUnit]>,
     make: F,
+    on_attempt: &(dyn Fn(bool) + Sync),
 ) -> Result<(Vec<Episode>, RecordStats)>
 where
     E: Embodiment,
@@ -767,7 +770,7 @@ where
     while kept.len() < config.episodes && next < limit {
         let need = config.episodes - kept.len();
         let count = need.min(limit - next);
-        let attempts = run_attempts(config, next..next + count, units, &make)?;
+        let attempts = run_attempts(config, next..next + count, units, &make, on_attempt)?;
         next += count;
         for (_, ep, sim) in attempts {
             stats.attempted += 1;
@@ -802,6 +805,18 @@ where
 /// Fewer come back only when the expert fails on over two thirds of
 /// `3 N + 10` attempts.
 pub fn record(config: &RecordConfig) -> Result<(Vec<Episode>, RecordStats)> {
+    record_observed(config, &|_| {})
+}
+
+/// [`record`], calling `on_attempt` after every expert attempt (from the
+/// worker thread that ran it) with whether it succeeded: what a progress
+/// bar counts. Successes may pass `config.episodes` by up to a thread
+/// count's worth (the last batch runs in parallel); only the first
+/// `config.episodes` are kept.
+pub fn record_observed(
+    config: &RecordConfig,
+    on_attempt: &(dyn Fn(bool) + Sync),
+) -> Result<(Vec<Episode>, RecordStats)> {
     config.check()?;
     let task = Task::new(config.task.clone())?;
     let base = |default: HardwareUnit| config.arm.unit.clone().unwrap_or(default);
@@ -810,27 +825,42 @@ pub fn record(config: &RecordConfig) -> Result<(Vec<Episode>, RecordStats)> {
             let units = config
                 .fleet
                 .map(|f| f.units(&base(HardwareUnit::fr3_unit_1())));
-            record_with(config, units.as_deref(), |u| {
-                let spec = ArmSpec {
-                    unit: u.cloned().or_else(|| config.arm.unit.clone()),
-                    ..config.arm.clone()
-                };
-                TaskEnv::fr3(task.clone(), &spec)
-            })
+            record_with(
+                config,
+                units.as_deref(),
+                |u| {
+                    let spec = ArmSpec {
+                        unit: u.cloned().or_else(|| config.arm.unit.clone()),
+                        ..config.arm.clone()
+                    };
+                    TaskEnv::fr3(task.clone(), &spec)
+                },
+                on_attempt,
+            )
         }
         Source::Ur5 => {
             let units = config
                 .fleet
                 .map(|f| f.units(&base(HardwareUnit::ur5_unit_1())));
-            record_with(config, units.as_deref(), |u| {
-                let spec = ArmSpec {
-                    unit: u.cloned().or_else(|| config.arm.unit.clone()),
-                    ..config.arm.clone()
-                };
-                TaskEnv::ur5(task.clone(), &spec)
-            })
+            record_with(
+                config,
+                units.as_deref(),
+                |u| {
+                    let spec = ArmSpec {
+                        unit: u.cloned().or_else(|| config.arm.unit.clone()),
+                        ..config.arm.clone()
+                    };
+                    TaskEnv::ur5(task.clone(), &spec)
+                },
+                on_attempt,
+            )
         }
-        Source::HandHeld => record_with(config, None, |_| TaskEnv::hand(task.clone(), config.hand)),
+        Source::HandHeld => record_with(
+            config,
+            None,
+            |_| TaskEnv::hand(task.clone(), config.hand),
+            on_attempt,
+        ),
     }
 }
 
