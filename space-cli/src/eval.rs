@@ -204,6 +204,44 @@ pub(crate) struct EvalResults {
     pub(crate) shard: Shard,
     pub(crate) summary: EvalSummary,
     pub(crate) eval: EvalOutcome,
+    /// Plot files beside results.json: `paths.svg`, the top and side views
+    /// of every rollout's TCP and object paths coloured by outcome (absent
+    /// in files written before 2026-12-17, and in a merge of untraced
+    /// shards).
+    #[serde(default)]
+    pub(crate) plots: Vec<String>,
+}
+
+/// The file name of [`draw_paths`]' plot.
+pub(crate) const PATHS_SVG: &str = "paths.svg";
+
+/// Draw `out/paths.svg` from the path traces of `outcome`'s rollouts, if
+/// they have any; the plot's file name, for [`EvalResults::plots`].
+pub(crate) fn draw_paths(out: &Path, outcome: &EvalOutcome) -> Result<Vec<String>> {
+    let rollouts: Vec<crate::plot::RolloutPath<'_>> = outcome
+        .outcomes
+        .iter()
+        .filter(|o| !o.path_trace.is_empty())
+        .map(|o| crate::plot::RolloutPath {
+            path: &o.path_trace,
+            success: o.success,
+        })
+        .collect();
+    if rollouts.is_empty() {
+        return Ok(vec![]);
+    }
+    let s = &outcome.setting;
+    let title = format!(
+        "{} on {}, {}",
+        s.task.kind.name(),
+        s.arm
+            .unit
+            .as_ref()
+            .map_or_else(|| format!("{:?}", s.robot), |u| u.name.clone()),
+        s.executor
+    );
+    crate::plot::rollout_paths(&out.join(PATHS_SVG), &title, &rollouts)?;
+    Ok(vec![PATHS_SVG.to_string()])
 }
 
 /// Valid numbers of rollouts per evaluation (`eval --rollouts`, and per
@@ -648,13 +686,29 @@ fn evaluate_and_write(
     let pool = thread_pool(args.threads)?;
     let n = shard.indices(args.rollouts).len() as u64;
     let pb = spinner(n, "evaluating");
-    let outcome = pool.install(|| engine::evaluate(setting, policy, shard, &|| pb.inc(1)))?;
+    // traced always, for paths.svg; the traces stay in results.json only
+    // with --trace
+    let traced = EvalSetting {
+        trace: true,
+        ..setting.clone()
+    };
+    let mut outcome = pool.install(|| engine::evaluate(&traced, policy, shard, &|| pb.inc(1)))?;
     pb.finish_and_clear();
+    let plots = draw_paths(args.out.dir()?, &outcome)?;
+    if !setting.trace {
+        outcome.setting.trace = false;
+        for o in &mut outcome.outcomes {
+            o.bias_trace = Vec::new();
+            o.gripper_trace = Vec::new();
+            o.path_trace = Vec::new();
+        }
+    }
     let results = EvalResults {
         args: serde_json::to_value(args)?,
         shard,
         summary: EvalSummary::of(&outcome),
         eval: outcome,
+        plots,
     };
     write_results(args.out.dir()?, &results, args.json)
 }

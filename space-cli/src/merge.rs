@@ -168,11 +168,13 @@ fn merge_eval(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
     let parts: Vec<EvalResults> = args.inputs.iter().map(|d| read(d)).collect::<Result<_>>()?;
     let args_json = parts[0].args.clone();
     let merged = merge_outcomes(parts.into_iter().map(|p| p.eval).collect())?;
+    let plots = crate::eval::draw_paths(args.out.dir()?, &merged)?;
     let results = EvalResults {
         args: args_json,
         shard: Shard::default(),
         summary: EvalSummary::of(&merged),
         eval: merged,
+        plots,
     };
     crate::eval::write_results(args.out.dir()?, &results, args.json)
 }

@@ -326,6 +326,98 @@ pub(crate) fn training_curves(
     Ok(())
 }
 
+/// One rollout's paths for [`rollout_paths`]: per tick, the TCP position and
+/// the object's centre, base frame, m (`[tcp x, y, z, object x, y, z]`).
+pub(crate) struct RolloutPath<'a> {
+    pub(crate) path: &'a [[f64; 6]],
+    pub(crate) success: bool,
+}
+
+/// Success green, failure red.
+const OUTCOME: [RGBColor; 2] = [RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+
+/// Top (x–y) and side (x–z) views of every rollout's TCP path (solid) and
+/// object path (thin), coloured by outcome, each start marked with a dot;
+/// axes in cm, both views on one x scale.
+pub(crate) fn rollout_paths(path: &Path, title: &str, rollouts: &[RolloutPath<'_>]) -> Result<()> {
+    let root = SVGBackend::new(path, (1000, 460)).into_drawing_area();
+    root.fill(&WHITE).context("plot")?;
+    let (head, body) = root.split_vertically(36);
+    head.draw(&Text::new(
+        format!(
+            "{title}: {} of {} succeeded (green; failed red). TCP thick, object thin, starts dotted",
+            rollouts.iter().filter(|r| r.success).count(),
+            rollouts.len()
+        ),
+        (12, 10),
+        ("sans-serif", 16),
+    ))
+    .context("plot")?;
+    let cm = |v: f64| 100.0 * v;
+    let range = |axes: &[usize]| {
+        let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+        for r in rollouts {
+            for p in r.path {
+                for &a in axes {
+                    if p[a].is_finite() {
+                        lo = lo.min(cm(p[a]));
+                        hi = hi.max(cm(p[a]));
+                    }
+                }
+            }
+        }
+        if lo > hi {
+            (0.0, 1.0)
+        } else {
+            let pad = ((hi - lo) * 0.05).max(0.5);
+            (lo - pad, hi + pad)
+        }
+    };
+    let x = range(&[0, 3]);
+    let panels = body.split_evenly((1, 2));
+    for (panel, (second, name)) in panels.iter().zip([(1usize, "y"), (2, "z")]) {
+        let y = range(&[second, second + 3]);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(
+                if second == 1 { "top view" } else { "side view" },
+                ("sans-serif", 15),
+            )
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(x.0..x.1, y.0..y.1)
+            .context("plot")?;
+        chart
+            .configure_mesh()
+            .x_desc("x (base), cm")
+            .y_desc(format!("{name} (base), cm"))
+            .draw()
+            .context("plot")?;
+        for r in rollouts {
+            let colour = OUTCOME[usize::from(!r.success)];
+            let tcp = r.path.iter().map(|p| (cm(p[0]), cm(p[second])));
+            chart
+                .draw_series(LineSeries::new(tcp, colour.mix(0.7).stroke_width(2)))
+                .context("plot")?;
+            let obj = r.path.iter().map(|p| (cm(p[3]), cm(p[second + 3])));
+            chart
+                .draw_series(LineSeries::new(obj, colour.mix(0.5).stroke_width(1)))
+                .context("plot")?;
+            if let Some(p) = r.path.first() {
+                chart
+                    .draw_series(std::iter::once(Circle::new(
+                        (cm(p[0]), cm(p[second])),
+                        3,
+                        colour.filled(),
+                    )))
+                    .context("plot")?;
+            }
+        }
+    }
+    root.present().context("plot")?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -383,5 +475,47 @@ mod tests {
             .collect();
         let top = ticks.iter().cloned().fold(0.0, f64::max);
         assert!(top >= 140.0, "x axis ends at {top}: {ticks:?}");
+    }
+
+    #[test]
+    fn rollout_paths_draw_both_views_coloured_by_outcome() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("paths.svg");
+        let a: Vec<[f64; 6]> = (0..20)
+            .map(|k| {
+                let t = k as f64 / 19.0;
+                [0.3 + 0.2 * t, 0.1 * t, 0.3 - 0.2 * t, 0.5, 0.0, 0.02]
+            })
+            .collect();
+        let b: Vec<[f64; 6]> = a
+            .iter()
+            .map(|p| [p[0], -p[1], p[2], 0.5, 0.1, 0.02])
+            .collect();
+        rollout_paths(
+            &file,
+            "pnp-box",
+            &[
+                RolloutPath {
+                    path: &a,
+                    success: true,
+                },
+                RolloutPath {
+                    path: &b,
+                    success: false,
+                },
+            ],
+        )
+        .unwrap();
+        let svg = std::fs::read_to_string(&file).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("</svg>"));
+        for text in ["top view", "side view", "1 of 2 succeeded", "z (base), cm"] {
+            assert!(svg.contains(text), "{text}");
+        }
+        assert!(
+            svg.contains("#2CA02C") && svg.contains("#D62728"),
+            "both outcome colours"
+        );
+        // no rollout: still a valid, empty plot
+        rollout_paths(&file, "none", &[]).unwrap();
     }
 }

@@ -95,6 +95,20 @@ fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
     assert_eq!(a["eval"]["outcomes"].as_array().unwrap().len(), 3);
     // Same seed, same outcomes, whatever the thread count.
     assert_eq!(a["eval"]["outcomes"], b["eval"]["outcomes"]);
+    // Every evaluation draws its rollouts' paths; the per-tick traces stay
+    // in results.json only with --trace.
+    assert_eq!(a["plots"], serde_json::json!(["paths.svg"]));
+    let svg = std::fs::read_to_string(d.join("e1/paths.svg")).unwrap();
+    assert!(svg.contains("top view") && svg.contains("side view"));
+    assert_eq!(a["eval"]["setting"]["trace"], false);
+    assert!(a["eval"]["outcomes"][0]["path_trace"]
+        .as_array()
+        .is_none_or(|p| p.is_empty()));
+    let t = eval(&model, &d.join("et"), &["--trace"]);
+    assert!(!t["eval"]["outcomes"][0]["path_trace"]
+        .as_array()
+        .unwrap()
+        .is_empty());
     assert_eq!(a["eval"]["calibration"], b["eval"]["calibration"]);
     let w = a["eval"]["calibration"]["w0_diag"][0].as_f64().unwrap();
     assert!(
