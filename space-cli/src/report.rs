@@ -1,7 +1,7 @@
 //! `report.md` from the results of `reproduce` ([`crate::results`] only).
 
 use crate::experiments::verdict::{Verdict, RULE};
-use crate::results::{show_tally, Pooled, ReproduceResults};
+use crate::results::{show_tally, ReproduceResults};
 use std::fmt::Write;
 
 /// The report: a summary of the verdicts and the one rule they follow;
@@ -123,59 +123,12 @@ fn physics_calibration(r: &ReproduceResults, s: &mut String) {
     }
 }
 
-/// The in-domain rows: each policy on the robot that recorded its data
-/// (FR3 unit 1 at 15 Hz; the UR5-only policies on the UR5), so a gap in an
-/// experiment can be told from a learner that fails at home.
+/// The in-domain rows: each policy evaluated where its training data was
+/// recorded (the conditions the table marks as home: FR3 unit 1 at 15 Hz,
+/// the UR5-only policies on the UR5), so a gap in an experiment can be told
+/// from a learner that fails at home.
 fn base_success(r: &ReproduceResults, s: &mut String) {
-    let pooled = |exp: &str, key: &str| -> Option<Pooled> {
-        let e = r.experiments.iter().find(|e| e.id == exp)?;
-        serde_json::from_value(e.numbers.get(key)?.clone()).ok()
-    };
-    let mut rows = Vec::new();
-    if let (Some(d), Some(c)) = (
-        pooled("unit", "unit1_space"),
-        pooled("unit", "unit1_command"),
-    ) {
-        rows.push((
-            "FR3 unit 1 (`unit`)".to_string(),
-            "pnp-box".to_string(),
-            d,
-            c,
-        ));
-    }
-    if let Some(e) = r.experiments.iter().find(|e| e.id == "cotrain") {
-        let mut tasks: Vec<&str> = e
-            .numbers
-            .keys()
-            .filter_map(|k| k.strip_suffix("_ur5_space"))
-            .collect();
-        tasks.sort_unstable();
-        for t in tasks {
-            if let (Some(d), Some(c)) = (
-                pooled("cotrain", &format!("{t}_ur5_space")),
-                pooled("cotrain", &format!("{t}_ur5_command")),
-            ) {
-                rows.push((
-                    "UR5, UR5-only data (`cotrain` control)".into(),
-                    t.into(),
-                    d,
-                    c,
-                ));
-            }
-        }
-    }
-    if let (Some(d), Some(c)) = (
-        pooled("zero-shot", "ur5_space"),
-        pooled("zero-shot", "ur5_command"),
-    ) {
-        rows.push((
-            "UR5, UR5-only data (`zero-shot` control)".into(),
-            "sweep".into(),
-            d,
-            c,
-        ));
-    }
-    if rows.is_empty() {
+    if r.experiments.iter().all(|e| e.home.is_empty()) {
         return;
     }
     let _ = writeln!(
@@ -184,10 +137,12 @@ fn base_success(r: &ReproduceResults, s: &mut String) {
          Every comparison below is between policies that should work where their data was \
          recorded; these are their success rates there (Wilson 95 % intervals).\n"
     );
-    let _ = writeln!(s, "| robot | task | Δp + adapter | command policy |");
-    let _ = writeln!(s, "|---|---|---|---|");
-    for (robot, task, d, c) in rows {
-        let _ = writeln!(s, "| {robot} | {task} | {} | {} |", d.show(), c.show());
+    let _ = writeln!(s, "| experiment | condition | success |");
+    let _ = writeln!(s, "|---|---|---|");
+    for e in &r.experiments {
+        for h in &e.home {
+            let _ = writeln!(s, "| {} | {} | {} |", e.id, h.condition, h.rate.show());
+        }
     }
 }
 
@@ -211,13 +166,19 @@ mod tests {
         let base = at("## The learner on the robot that recorded its data");
         let first = at("(`replay`)");
         assert!(claims < physics && physics < base && base < first);
-        // the base-success table has the FR3 unit-1 row and a UR5 row
+        // the base-success table lists the conditions the table marks as
+        // home: FR3 unit 1 and the UR5-only policies on the UR5
         let section = &md[base..first];
+        assert!(section.contains("| unit | unit 1: SPACE |"), "{section}");
+        assert!(section.contains("| unit | unit 1: commands |"), "{section}");
         assert!(
-            section.contains("| FR3 unit 1 (`unit`) | pnp-box |"),
+            section.contains("| zero-shot | in-domain control: SPACE on the UR5 |"),
             "{section}"
         );
-        assert!(section.contains("UR5, UR5-only data"), "{section}");
+        assert!(
+            section.contains("| cotrain | stack: in-domain control, UR5-only SPACE on the UR5 |"),
+            "{section}"
+        );
         // the physics table repeats the replay rows
         assert!(md[physics..base].contains("UR5 → FR3: commands"));
     }

@@ -137,6 +137,20 @@ pub struct Experiment {
     /// without failures left out). Absent in files written before it.
     #[serde(default)]
     pub failures: Vec<FailurePhases>,
+    /// The success of each condition that evaluates a policy where its
+    /// training data was recorded (the learner's base success), by row
+    /// label. Absent in files written before it.
+    #[serde(default)]
+    pub home: Vec<HomeRate>,
+}
+
+/// A policy's success where its training data was recorded.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HomeRate {
+    /// The condition's row label.
+    pub condition: String,
+    /// Its pooled success.
+    pub rate: Pooled,
 }
 
 /// How the failed rollouts of one condition ended, read from their traces:
@@ -227,6 +241,7 @@ impl Experiment {
             numbers: Default::default(),
             wall_s: 0.0,
             failures: vec![],
+            home: vec![],
         }
     }
 

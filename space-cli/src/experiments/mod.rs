@@ -378,6 +378,12 @@ impl Runner {
             });
             if let (How::Rollouts { .. }, Some(p)) = (c.how, &v.rate) {
                 e.number(&id, p);
+                if c.home {
+                    e.home.push(crate::results::HomeRate {
+                        condition: e.rows[e.rows.len() - 1].condition.clone(),
+                        rate: p.clone(),
+                    });
+                }
             }
             if let Some(evals) = m.evals.get(&id) {
                 let f = FailurePhases::of(&e.rows[e.rows.len() - 1].condition, evals);

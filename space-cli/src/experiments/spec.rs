@@ -299,6 +299,10 @@ pub struct Condition {
     /// Its bar in the experiment's plot, if any: label and colour group
     /// ([`SPACE`], [`BASELINE`], [`OTHER`]).
     pub bar: Option<(&'static str, usize)>,
+    /// Whether it evaluates a policy where its training data was recorded
+    /// (robot, unit, rate and gains): the learner's base success, which the
+    /// report lists before the experiments ([`Condition::home`]).
+    pub home: bool,
 }
 
 /// Bar colour of SPACE / the adapter.
@@ -332,6 +336,7 @@ impl Condition {
             },
             show: Show::Rate,
             bar: None,
+            home: false,
         }
     }
 
@@ -349,12 +354,21 @@ impl Condition {
             how: How::Measured,
             show,
             bar: None,
+            home: false,
         }
     }
 
     /// With a bar labelled `label` in colour `group`.
     pub const fn bar(mut self, label: &'static str, group: usize) -> Self {
         self.bar = Some((label, group));
+        self
+    }
+
+    /// Marked as the policy evaluated where its data was recorded: its
+    /// success is the learner's base success, against which every gap of
+    /// the experiment is read.
+    pub const fn home(mut self) -> Self {
+        self.home = true;
         self
     }
 

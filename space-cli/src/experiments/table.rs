@@ -117,8 +117,8 @@ const COTRAIN: ExperimentSpec = ExperimentSpec {
         roll("{t}_space", "{t}: SPACE co-train", NONE, Delta, Adapter, U1, "cotrain-{t}-space").bar("{t} SPACE co-train", SPACE),
         roll("{t}_command", "{t}: command co-train", NONE, CMD, Command, U1, "cotrain-{t}-command").bar("{t} command co-train", BASELINE),
         roll("{t}_fr3_only", "{t}: FR3-only (SPACE)", NONE, Fr3Only, Adapter, U1, "fr3only-{t}-space").bar("{t} FR3-only", OTHER),
-        roll("{t}_ur5_space", "{t}: in-domain control, UR5-only SPACE on the UR5", NONE, SourceOnly, Adapter, UR5, "ur5only-{t}-space").bar("{t} UR5-only SPACE on UR5", OTHER),
-        roll("{t}_ur5_command", "{t}: in-domain control, UR5-only commands on the UR5", NONE, SourceOnlyCommand, Command, UR5, "ur5only-{t}-command").bar("{t} UR5-only commands on UR5", OTHER),
+        roll("{t}_ur5_space", "{t}: in-domain control, UR5-only SPACE on the UR5", NONE, SourceOnly, Adapter, UR5, "ur5only-{t}-space").bar("{t} UR5-only SPACE on UR5", OTHER).home(),
+        roll("{t}_ur5_command", "{t}: in-domain control, UR5-only commands on the UR5", NONE, SourceOnlyCommand, Command, UR5, "ur5only-{t}-command").bar("{t} UR5-only commands on UR5", OTHER).home(),
         measured("average", "average: SPACE − command", Gap(30.0), Show::Pp),
     ],
     claims: &[
@@ -144,8 +144,8 @@ const ZERO_SHOT: ExperimentSpec = ExperimentSpec {
     conditions: &[
         roll("space", "SPACE", Success(92.0), Delta, Adapter, U1, "zeroshot-space").bar("SPACE", SPACE),
         roll("command", "commands", Success(0.0), CMD, Command, U1, "zeroshot-command").bar("commands", BASELINE),
-        roll("ur5_space", "in-domain control: SPACE on the UR5", NONE, Delta, Adapter, UR5, "zeroshot-ur5-space").bar("SPACE on UR5 (control)", OTHER),
-        roll("ur5_command", "in-domain control: commands on the UR5", NONE, CMD, Command, UR5, "zeroshot-ur5-command").bar("commands on UR5 (control)", OTHER),
+        roll("ur5_space", "in-domain control: SPACE on the UR5", NONE, Delta, Adapter, UR5, "zeroshot-ur5-space").bar("SPACE on UR5 (control)", OTHER).home(),
+        roll("ur5_command", "in-domain control: commands on the UR5", NONE, CMD, Command, UR5, "zeroshot-ur5-command").bar("commands on UR5 (control)", OTHER).home(),
     ],
     claims: &[ClaimSpec::gap("UR5-only data transfers zero-shot with SPACE, not with commands", "space", "command")
         .explained_by(&["ur5_space", "ur5_command"])],
@@ -169,8 +169,8 @@ const UNIT: ExperimentSpec = ExperimentSpec {
     id: "unit",
     title: "Unit 1 → unit 2 (pnp-box)",
     conditions: &[
-        roll("unit1_command", "unit 1: commands", Success(98.0), CMD, Command, U1, "unit1-command").bar("unit 1 commands", BASELINE),
-        roll("unit1_space", "unit 1: SPACE", NONE, Delta, Adapter, U1, "unit1-space").bar("unit 1 SPACE", SPACE),
+        roll("unit1_command", "unit 1: commands", Success(98.0), CMD, Command, U1, "unit1-command").bar("unit 1 commands", BASELINE).home(),
+        roll("unit1_space", "unit 1: SPACE", NONE, Delta, Adapter, U1, "unit1-space").bar("unit 1 SPACE", SPACE).home(),
         roll("unit2_command", "unit 2: commands", Success(18.0), CMD, Command, U2, "unit2-command").bar("unit 2 commands", BASELINE),
         roll("unit2_space", "unit 2: SPACE", Success(84.0), Delta, Adapter, U2, "unit2-space").bar("unit 2 SPACE", SPACE),
     ],
