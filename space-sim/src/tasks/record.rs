@@ -819,42 +819,21 @@ pub fn record_observed(
 ) -> Result<(Vec<Episode>, RecordStats)> {
     config.check()?;
     let task = Task::new(config.task.clone())?;
-    let base = |default: HardwareUnit| config.arm.unit.clone().unwrap_or(default);
     match config.source {
-        Source::Fr3 => {
-            let units = config
-                .fleet
-                .map(|f| f.units(&base(HardwareUnit::fr3_unit_1())));
-            record_with(
-                config,
-                units.as_deref(),
-                |u| {
-                    let spec = ArmSpec {
-                        unit: u.cloned().or_else(|| config.arm.unit.clone()),
-                        ..config.arm.clone()
-                    };
-                    TaskEnv::fr3(task.clone(), &spec)
-                },
-                on_attempt,
-            )
-        }
-        Source::Ur5 => {
-            let units = config
-                .fleet
-                .map(|f| f.units(&base(HardwareUnit::ur5_unit_1())));
-            record_with(
-                config,
-                units.as_deref(),
-                |u| {
-                    let spec = ArmSpec {
-                        unit: u.cloned().or_else(|| config.arm.unit.clone()),
-                        ..config.arm.clone()
-                    };
-                    TaskEnv::ur5(task.clone(), &spec)
-                },
-                on_attempt,
-            )
-        }
+        Source::Fr3 => record_arm(
+            config,
+            &task,
+            HardwareUnit::fr3_unit_1(),
+            TaskEnv::fr3,
+            on_attempt,
+        ),
+        Source::Ur5 => record_arm(
+            config,
+            &task,
+            HardwareUnit::ur5_unit_1(),
+            TaskEnv::ur5,
+            on_attempt,
+        ),
         Source::HandHeld => record_with(
             config,
             None,
@@ -862,6 +841,36 @@ pub fn record_observed(
             on_attempt,
         ),
     }
+}
+
+/// [`record_observed`] on a robot arm built by `make`: its fleet's units
+/// drawn around the configured unit (`unit1` if none), each attempt on its
+/// unit.
+fn record_arm<E, M>(
+    config: &RecordConfig,
+    task: &Task,
+    unit1: HardwareUnit,
+    make: M,
+    on_attempt: &(dyn Fn(bool) + Sync),
+) -> Result<(Vec<Episode>, RecordStats)>
+where
+    E: Embodiment,
+    M: Fn(Task, &ArmSpec) -> Result<TaskEnv<E>> + Sync,
+{
+    let base = config.arm.unit.clone().unwrap_or(unit1);
+    let units = config.fleet.map(|f| f.units(&base));
+    record_with(
+        config,
+        units.as_deref(),
+        |u| {
+            let spec = ArmSpec {
+                unit: u.cloned().or_else(|| config.arm.unit.clone()),
+                ..config.arm.clone()
+            };
+            make(task.clone(), &spec)
+        },
+        on_attempt,
+    )
 }
 
 /// [`record`], then writes the episodes to the MCAP file `path`.
