@@ -106,6 +106,13 @@ impl CommandLimits {
     /// [`CommandLimits::clamp`] and whether it changed the command.
     #[inline]
     pub fn clamp_report(&self, u: &Vec6) -> (Vec6, bool) {
+        // the common case without a square root: both norms within their
+        // limits (NaN fails the comparison and takes the full path)
+        let lin2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+        let ang2 = u[3] * u[3] + u[4] * u[4] + u[5] * u[5];
+        if lin2 <= self.lin_max * self.lin_max && ang2 <= self.ang_max * self.ang_max {
+            return (*u, false);
+        }
         let (lin, ang) = norms(u);
         if lin <= self.lin_max && ang <= self.ang_max {
             return (*u, false);

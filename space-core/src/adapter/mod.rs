@@ -628,31 +628,36 @@ impl ActionAdapter {
             return ObserveOutcome::SkippedOutlier;
         }
         let e = self.w * delta_obs + self.b - executed;
-        let e_max = e.amax();
-        if e_max.is_nan() || e_max > 1e100 {
+        // one pass, no branch per entry: NaN and ±inf fail `<=`
+        let e_ok = e.iter().fold(true, |ok, v| ok & (v.abs() <= 1e100));
+        if !e_ok {
             self.stats.rolled_back += 1;
             return ObserveOutcome::RolledBack;
         }
         // The update is computed on copies and committed only if all of it
         // is finite: a huge gain (e.g. RLS with a tiny forgetting factor)
-        // must not overflow `W`, `b` or `P`.
-        let (mut w, mut b, mut p) = (self.w, self.b, self.p);
-        match update {
+        // must not overflow `W`, `b` or `P`. LMS and NLMS leave `P` alone,
+        // so only RLS copies and checks it.
+        let (mut w, mut b) = (self.w, self.b);
+        let p = match update {
             UpdateRule::Frozen => return ObserveOutcome::Frozen,
             UpdateRule::Lms { mu } => {
                 w.ger(-mu, &e, delta_obs, 1.0);
                 b.axpy(-mu, &e, 1.0);
+                None
             }
             UpdateRule::Nlms { mu, eps } => {
                 let k = mu / (eps + n_obs + 1.0);
                 w.ger(-k, &e, delta_obs, 1.0);
                 b.axpy(-k, &e, 1.0);
+                None
             }
             UpdateRule::Rls {
                 forgetting,
                 max_covariance_trace,
                 ..
             } => {
+                let mut p = self.p;
                 let x = Vec7::from([
                     delta_obs[0],
                     delta_obs[1],
@@ -679,14 +684,20 @@ impl ActionAdapter {
                 if tr > max_covariance_trace {
                     p *= max_covariance_trace / tr;
                 }
+                Some(p)
             }
-        }
-        let finite = w.iter().chain(b.iter()).chain(p.iter());
-        if !finite.copied().all(f64::is_finite) {
+        };
+        let finite = all_finite(w.as_slice())
+            & all_finite(b.as_slice())
+            & p.as_ref().is_none_or(|p| all_finite(p.as_slice()));
+        if !finite {
             self.stats.rolled_back += 1;
             return ObserveOutcome::RolledBack;
         }
-        (self.w, self.b, self.p) = (w, b, p);
+        (self.w, self.b) = (w, b);
+        if let Some(p) = p {
+            self.p = p;
+        }
         self.stats.updates += 1;
         ObserveOutcome::Updated
     }
@@ -791,6 +802,13 @@ impl ActionAdapter {
     pub fn load(path: &Path) -> Result<Self> {
         AdapterFile::load(path).map(AdapterFile::into_adapter)
     }
+}
+
+/// Whether every entry of `xs` is finite, without a branch per entry (a
+/// non-short-circuit `&` the compiler can vectorise).
+#[inline]
+fn all_finite(xs: &[f64]) -> bool {
+    xs.iter().fold(true, |ok, v| ok & v.is_finite())
 }
 
 #[cfg(test)]
