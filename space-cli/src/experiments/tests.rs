@@ -718,3 +718,58 @@ fn the_ablation_has_the_offline_rls_row_beyond_the_paper() {
             .unwrap()
     );
 }
+
+/// One physics configuration serves every experiment: each rollout
+/// condition's setting is the one shared base (rapier plant, the run's
+/// seeded arm configuration, the robot's own controller and gains, default
+/// executor, calibration and adapter parameters, no faults, the evaluation
+/// layouts) changed only in what its `Deploy` declares (robot and unit,
+/// rate, Kp scale, object mass, traces, rollout count, continuity) and its
+/// executor.
+#[test]
+fn every_rollout_condition_deploys_on_the_one_shared_configuration() {
+    use crate::engine::LayoutSet;
+    use space_sim::arm::SimArmConfig;
+    use space_sim::robots::{ArmSpec, PlantKind};
+    let dir = tempfile::tempdir().unwrap();
+    let seed = 3;
+    let r = Runner::new(dir.path(), Preset::quick(), seed, Some(1)).unwrap();
+    let mut n = 0;
+    for e in &TABLE {
+        for c in e.conditions {
+            let How::Rollouts {
+                executor, deploy, ..
+            } = c.how
+            else {
+                continue;
+            };
+            let s = r.setting(c, TaskKind::PnpBox).unwrap();
+            let base = ArmSpec {
+                plant: PlantKind::Rapier,
+                config: SimArmConfig {
+                    control_rate_hz: deploy.rate_hz,
+                    ..SimArmConfig::seeded(seed)
+                },
+                unit: s.arm.unit.clone(),
+                kp_scale: deploy.kp_scale,
+                ..Default::default()
+            };
+            let what = format!("{}: {}", e.id, c.id);
+            assert_eq!(
+                serde_json::to_value(&s.arm).unwrap(),
+                serde_json::to_value(&base).unwrap(),
+                "{what}"
+            );
+            assert_eq!(s.executor, executor, "{what}");
+            assert_eq!(s.exec, ExecParams::default(), "{what}");
+            assert_eq!(s.calib, ValidCalibParams::default(), "{what}");
+            assert_eq!(s.adapter, ValidAdapterParams::default(), "{what}");
+            assert!(s.faults.is_empty(), "{what}");
+            assert_eq!(s.layouts, LayoutSet::Evaluation, "{what}");
+            assert_eq!(s.task.object_mass, deploy.object_mass_kg, "{what}");
+            assert_eq!(s.adapter_file, None, "{what}");
+            n += 1;
+        }
+    }
+    assert!(n > 30, "{n} rollout conditions");
+}
