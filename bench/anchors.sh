@@ -137,6 +137,14 @@ keep_criterion adapter
 log "numpy LMS anchor"
 "$PY" bench/numpy_lms.py >"$WORK/results/numpy_lms.json" 2>"$WORK/logs/numpy_lms.log"
 
+# --- 4b. where a physics step's time goes (needs perf) ----------------------
+if command -v perf >/dev/null 2>&1; then
+    wait_quiet profile
+    log "perf profile of one physics step (~30 s)"
+    bash bench/profile-physics.sh 8 >"$WORK/results/profile-physics.md" 2>"$WORK/logs/profile.log" ||
+        log "profile failed (see $WORK/logs/profile.log); its section is left out"
+fi
+
 # --- 5. reproduce --quick ---------------------------------------------------
 if [ "$SKIP_REPRODUCE" = 0 ]; then
     wait_quiet reproduce

@@ -415,6 +415,20 @@ def main():
         "The machine is shared (2 cores, other work running): figures can move by 10–20 % "
         "between runs; compare within one run of the script, not across runs."
     )
+    profile = os.path.join(args.work, "results", "profile-physics.md")
+    if os.path.exists(profile):
+        lines.append("")
+        lines.append("## Profile: one physics step")
+        lines.append("")
+        lines.append(
+            "Where the CPU time of one rapier step goes (the `step/1x4` case of the physics row: "
+            "FR3 + table + box, 1 kHz, constant torque), sampled with `perf` by "
+            "`bash bench/profile-physics.sh 8` in the same run; shares of the bench "
+            "process's samples, grouped by symbol."
+        )
+        lines.append("")
+        with open(profile) as f:
+            lines.extend(l.rstrip("\n") for l in f if l.startswith("|"))
     with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")
 
