@@ -12,30 +12,37 @@ fn rand6(rng: &mut ChaCha8Rng, s: f64) -> Vec6 {
     Vec6::from_fn(|_, _| rng.random_range(-s..s))
 }
 
+/// The per-axis fraction of each command the benchmark's plant achieves:
+/// the observed delta is `u ⊙ ACHIEVED`, so LMS converges to
+/// `W = diag(1 / ACHIEVED)` and every timed step is an ordinary update (no
+/// clip, no rollback; checked after each case).
+const ACHIEVED: [f64; 6] = [0.5, 0.45, 0.55, 0.5, 0.48, 0.52];
+
 fn adapter(c: &mut Criterion) {
     let mut g = c.benchmark_group("adapter");
+    let achieved = Vec6::from(ACHIEVED);
     // Baseline: the bare arithmetic of one LMS step (two 6×6 mat-vecs and a
-    // rank-1 update), no clip, no checks, no bookkeeping.
+    // rank-1 update) and the plant's response, no clip, no checks, no
+    // bookkeeping.
     {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut w = Mat6::identity() * 2.0;
-        let bvec = Vec6::zeros();
-        let mut bb = bvec;
+        let mut w = Mat6::identity() * 2.0 + Mat6::from_fn(|_, _| rng.random_range(-0.1..0.1));
+        let mut bb = Vec6::zeros();
         let targets: Vec<Vec6> = (0..256).map(|_| rand6(&mut rng, 0.005)).collect();
-        let obs: Vec<Vec6> = targets.iter().map(|t| t * 0.9).collect();
         let mut i = 0usize;
         g.bench_function("bare_lms_math_baseline", |b| {
             b.iter(|| {
                 let k = i & 255;
                 i = i.wrapping_add(1);
                 let u = w * black_box(&targets[k]) + bb;
-                let o = black_box(&obs[k]);
+                let o = u.component_mul(&achieved);
                 let e = w * o + bb - u;
-                w.ger(-0.2, &e, o, 1.0);
+                w.ger(-0.2, &e, &o, 1.0);
                 bb.axpy(-0.2, &e, 1.0);
                 black_box(&u);
             })
         });
+        assert!(w.iter().all(|v| v.is_finite()), "the baseline diverged");
     }
     for (name, update) in [
         ("lms", UpdateRule::Lms { mu: 0.2 }),
@@ -55,16 +62,21 @@ fn adapter(c: &mut Criterion) {
             params,
         );
         let targets: Vec<Vec6> = (0..256).map(|_| rand6(&mut rng, 0.005)).collect();
-        let obs: Vec<Vec6> = targets.iter().map(|t| t * 0.9).collect();
         let mut i = 0usize;
         g.bench_function(format!("command_plus_observe/{name}"), |b| {
             b.iter(|| {
                 let k = i & 255;
                 i = i.wrapping_add(1);
                 let u = ad.command(black_box(&targets[k]));
-                black_box(ad.observe(black_box(&obs[k]), &u));
+                let o = u.component_mul(&achieved);
+                black_box(ad.observe(&o, &u));
             })
         });
+        let st = ad.stats();
+        assert!(
+            st.updates > 0 && st.rolled_back == 0 && st.clipped == 0,
+            "{name}: every timed step must be an ordinary update: {st:?}"
+        );
     }
     g.finish();
 }

@@ -597,8 +597,9 @@ impl ActionAdapter {
     /// `delta_obs = p_{t+1} ⊖ p_t` and the command the arm *executed*.
     ///
     /// Skips (and counts) non-finite or outlier inputs; an update whose error
-    /// is non-finite or absurdly large (> 1e100), or whose new `W`, `b` or
-    /// RLS covariance would not be finite, is not applied and is counted as
+    /// is non-finite or absurdly large (norm > 1e100), or whose new `W`, `b`
+    /// or RLS covariance would not be finite (or hold entries so large,
+    /// ≳ 1e307, that their sum overflows), is not applied and is counted as
     /// rolled back, so `W` and `b` stay finite under any input.
     #[inline]
     pub fn observe(&mut self, delta_obs: &Vec6, executed: &Vec6) -> ObserveOutcome {
@@ -609,9 +610,11 @@ impl ActionAdapter {
         }
         let max2 = params.max_obs_norm * params.max_obs_norm;
         let (n_obs, n_exec) = (delta_obs.norm_squared(), executed.norm_squared());
-        // NaN fails every comparison; ±inf gives an infinite or NaN square.
-        if !(n_obs.is_finite() && n_exec.is_finite()) {
-            // Slow path: a finite but huge vector overflows its square.
+        // One comparison for the common case: NaN fails `<=`, and ±inf
+        // gives an infinite or NaN square.
+        if !(n_obs <= max2 && n_exec <= max2) {
+            // Slow path: non-finite input, or an outlier (a finite but huge
+            // vector may overflow its square).
             let all_finite = delta_obs
                 .iter()
                 .chain(executed.iter())
@@ -623,14 +626,11 @@ impl ActionAdapter {
             self.stats.skipped_non_finite += 1;
             return ObserveOutcome::SkippedNonFinite;
         }
-        if n_obs > max2 || n_exec > max2 {
-            self.stats.skipped_outlier += 1;
-            return ObserveOutcome::SkippedOutlier;
-        }
         let e = self.w * delta_obs + self.b - executed;
-        // one pass, no branch per entry: NaN and ±inf fail `<=`
-        let e_ok = e.iter().fold(true, |ok, v| ok & (v.abs() <= 1e100));
-        if !e_ok {
+        // |e| ≤ 1e100 as one dot product: NaN and ±inf fail `<=`, and so
+        // does a square that overflows
+        let e2 = e.norm_squared();
+        if e2.is_nan() || e2 > 1e200 {
             self.stats.rolled_back += 1;
             return ObserveOutcome::RolledBack;
         }
@@ -687,9 +687,9 @@ impl ActionAdapter {
                 Some(p)
             }
         };
-        let finite = all_finite(w.as_slice())
-            & all_finite(b.as_slice())
-            & p.as_ref().is_none_or(|p| all_finite(p.as_slice()));
+        let finite = sums_finite(w.column_iter(), *b.as_ref())
+            && p.as_ref()
+                .is_none_or(|p| sums_finite(p.column_iter(), [0.0; 7]));
         if !finite {
             self.stats.rolled_back += 1;
             return ObserveOutcome::RolledBack;
@@ -804,11 +804,36 @@ impl ActionAdapter {
     }
 }
 
-/// Whether every entry of `xs` is finite, without a branch per entry (a
-/// non-short-circuit `&` the compiler can vectorise).
+/// Whether the sum of `columns` and `start` is finite: a NaN or infinite
+/// entry anywhere makes it non-finite (NaN and ±inf propagate through
+/// addition), so this checks every entry with one vector addition per
+/// column instead of a branch per entry. It also fails for finite entries so
+/// large (≳ 1e307) that their sum overflows, which the adapter then treats
+/// like a non-finite update (rolled back), as it should such a state.
 #[inline]
-fn all_finite(xs: &[f64]) -> bool {
-    xs.iter().fold(true, |ok, v| ok & v.is_finite())
+fn sums_finite<'a, const R: usize>(
+    columns: impl Iterator<
+        Item = nalgebra::Matrix<
+            f64,
+            nalgebra::Const<R>,
+            nalgebra::U1,
+            nalgebra::ViewStorage<
+                'a,
+                f64,
+                nalgebra::Const<R>,
+                nalgebra::U1,
+                nalgebra::U1,
+                nalgebra::Const<R>,
+            >,
+        >,
+    >,
+    start: [f64; R],
+) -> bool {
+    let mut acc = nalgebra::SVector::<f64, R>::from(start);
+    for c in columns {
+        acc += c;
+    }
+    acc.sum().is_finite()
 }
 
 #[cfg(test)]

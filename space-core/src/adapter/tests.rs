@@ -378,6 +378,31 @@ fn non_finite_and_outliers_are_skipped_and_counted() {
     assert_eq!(ad.command(&Vec6::repeat(f64::NAN)), Vec6::zeros());
 }
 
+/// The finiteness check after an update sums `W`'s columns and `b`: it
+/// refuses non-finite results, and (by design) a map whose finite entries
+/// are so large that their sum overflows; both leave `W` and `b` as they
+/// were, bit for bit.
+#[test]
+fn an_update_into_absurd_magnitudes_is_rolled_back_bit_for_bit() {
+    let params = AdapterParams::default().check().unwrap();
+    let mut w0 = Mat6::identity();
+    // column 5 holds two entries near f64::MAX; an observation without a
+    // component along it keeps the error small
+    w0[(0, 5)] = 1.7e308;
+    w0[(1, 5)] = 1.7e308;
+    let mut ad = ActionAdapter::new(w0, Vec6::zeros(), params);
+    let o = Vec6::new(0.01, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let before = (*ad.w(), *ad.b());
+    assert_eq!(ad.observe(&o, &(o * 0.9)), ObserveOutcome::RolledBack);
+    assert_eq!(ad.stats().rolled_back, 1);
+    let bits = |m: &Mat6| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(ad.w()), bits(&before.0));
+    assert_eq!(ad.b(), &before.1);
+    // an ordinary map updates
+    let mut ad = ActionAdapter::identity(params);
+    assert_eq!(ad.observe(&o, &(o * 0.9)), ObserveOutcome::Updated);
+}
+
 /// Found by the `adapter_update` fuzzer: RLS with a tiny (valid)
 /// forgetting factor inflated `P` until one update's gain overflowed `W`
 /// to -inf.
