@@ -6,7 +6,8 @@
 //! flags that decide its results. An explicit `--out` that holds a
 //! different run of the command is refused (exit 2) unless `--overwrite`,
 //! which deletes it first; the same run resumes as before (a killed
-//! `train` from its checkpoint, `reproduce` from its cache). A folder
+//! `train` from its checkpoint, `reproduce` from its cache; `--overwrite`
+//! keeps a `reproduce` run's `cache/`). A folder
 //! without `run.json` (from before it existed, or any other folder) is
 //! taken as it is.
 
@@ -23,6 +24,11 @@ pub const RUN_JSON: &str = "run.json";
 /// Where runs go by default: `out/<command>/…`.
 pub const OUT_ROOT: &str = "out";
 
+/// What `--overwrite` keeps of a `reproduce` run: its cache, keyed by
+/// configuration, so the new run reuses the datasets, checkpoints and
+/// evaluations that still apply.
+pub const KEPT_CACHE: &str = "cache";
+
 /// The name of the link to the newest dated folder of a command.
 pub const LATEST: &str = "latest";
 
@@ -37,7 +43,8 @@ pub struct OutArgs {
     /// Suffix of the dated folder's name (letters, digits, `-`, `_`, `.`; not with --out)
     #[arg(long)]
     pub tag: Option<String>,
-    /// Replace the run that --out holds: its folder is deleted first
+    /// Replace the run that --out holds: its files are deleted first (a reproduce run keeps its
+    /// cache/, keyed by configuration, so the new run reuses what still applies)
     #[arg(long)]
     pub overwrite: bool,
     /// The folder [`OutArgs::resolve`] chose.
@@ -156,8 +163,23 @@ fn claim(dir: &Path, record: &RunRecord, overwrite: bool) -> Result<()> {
         return Ok(());
     }
     if overwrite {
-        std::fs::remove_dir_all(dir)
-            .with_context(|| format!("cannot delete {} to overwrite it", dir.display()))?;
+        // everything but a `reproduce` cache, which is keyed by
+        // configuration: the new run reuses what still applies
+        let entries = std::fs::read_dir(dir)
+            .with_context(|| format!("cannot list {} to overwrite it", dir.display()))?;
+        for entry in entries {
+            let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+            if old.command == "reproduce" && entry.file_name() == KEPT_CACHE {
+                continue;
+            }
+            let path = entry.path();
+            let removed = if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.with_context(|| format!("cannot delete {} to overwrite it", path.display()))?;
+        }
         return Ok(());
     }
     let what = if old.command != record.command {
@@ -367,6 +389,22 @@ mod tests {
         // --overwrite replaces it: the old files are gone
         assert_eq!(run(out(true), flags(300, 1)).unwrap(), dir);
         assert!(!dir.join("notes.txt").exists());
+        // … except a reproduce run's cache
+        let rep = root.path().join("rep");
+        let rout = |overwrite, epochs| {
+            OutArgs {
+                out: Some(rep.clone()),
+                overwrite,
+                ..Default::default()
+            }
+            .resolve_in(root.path(), "reproduce", &flags(epochs, 1), &[], "x")
+        };
+        rout(false, 1).unwrap();
+        std::fs::create_dir_all(rep.join("cache/models")).unwrap();
+        std::fs::write(rep.join("report.md"), "old").unwrap();
+        assert!(rout(false, 2).is_err());
+        rout(true, 2).unwrap();
+        assert!(rep.join("cache/models").exists() && !rep.join("report.md").exists());
         assert!(run(out(false), flags(300, 1)).is_ok());
         // no dated folders or links were made for explicit folders
         assert!(!root.path().join("train").exists());
