@@ -285,6 +285,16 @@ pub struct EvalSetting {
     /// --val-every`).
     #[serde(default, skip_serializing_if = "LayoutSet::is_evaluation")]
     pub layouts: LayoutSet,
+    /// Record the scene of rollouts `0..record` per tick
+    /// ([`RolloutOutcome::scene_trace`], for `space eval --record`). Only
+    /// reads the state, so the outcomes are the same; 0 (the default) is
+    /// left out of the JSON, so settings without it keep their cache keys.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub record: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The layouts an evaluation's rollouts run on.
@@ -671,9 +681,10 @@ pub fn evaluate_prepared(
     };
     let indices = shard.indices(setting.rollouts);
     let layout = |i: usize| setting.layouts.layout(&task, i, setting.seed);
-    let options = RolloutOptions {
+    let options = |i: usize| RolloutOptions {
         continuous: setting.continuous,
         trace: setting.trace,
+        scene: i < setting.record,
     };
     let outcomes: Vec<RolloutOutcome> = if setting.continuous {
         let mut env = rollout_env(setting, &task, spec)?;
@@ -681,7 +692,13 @@ pub fn evaluate_prepared(
         let mut pol = policy.clone();
         let mut out = Vec::new();
         for &i in &indices {
-            out.push(rollout(&mut env, &mut exec, &mut pol, layout(i), options)?);
+            out.push(rollout(
+                &mut env,
+                &mut exec,
+                &mut pol,
+                layout(i),
+                options(i),
+            )?);
             progress();
         }
         out
@@ -698,7 +715,7 @@ pub fn evaluate_prepared(
                 },
                 |state, &i| {
                     let (env, exec, pol) = state.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
-                    let r = rollout(env, exec, pol, layout(i), options);
+                    let r = rollout(env, exec, pol, layout(i), options(i));
                     progress();
                     Ok(r?)
                 },

@@ -85,6 +85,15 @@ pub struct EvalArgs {
     /// Record per tick in results.json: the adapter bias, the gripper target, and the TCP and object paths (base frame, m).
     #[arg(long)]
     trace: bool,
+    /// Write rollouts.mcap beside results.json for the first N rollouts
+    /// (index below N; a shard records its own of them): per tick the link, TCP and
+    /// object poses (/tf), the table, objects, fixtures, fingers and TCP
+    /// path (/scene) and each rollout's start and end (/annotations), as
+    /// Foxglove messages (open it in Foxglove, 3D panel, fixed frame `base`).
+    /// 0: none.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    #[serde(skip_serializing_if = "is_zero")]
+    record: usize,
     /// Faults to inject into every rollout: none, standard (all of them),
     /// dropout, latency, torque, slip (one part of the standard mix), or a
     /// TOML file with a `FaultPlan` (see `space_sim::faults`).
@@ -104,6 +113,10 @@ pub struct EvalArgs {
     /// Print the results as JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The summary of an evaluation.
@@ -210,6 +223,10 @@ pub(crate) struct EvalResults {
     /// shards).
     #[serde(default)]
     pub(crate) plots: Vec<String>,
+    /// Recordings beside results.json: `rollouts.mcap` with `--record N`
+    /// (Foxglove's 3-D view of the first N rollouts); empty without.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub(crate) recordings: Vec<String>,
 }
 
 /// The file name of [`draw_paths`]' plot.
@@ -671,6 +688,7 @@ fn build_setting(
         adapter_file: args.adapter.clone(),
         faults: checked.faults,
         layouts: engine::LayoutSet::Evaluation,
+        record: args.record,
     })
 }
 
@@ -695,6 +713,16 @@ fn evaluate_and_write(
     let mut outcome = pool.install(|| engine::evaluate(&traced, policy, shard, &|| pb.inc(1)))?;
     pb.finish_and_clear();
     let plots = draw_paths(args.out.dir()?, &outcome)?;
+    let recordings = if setting.record > 0 {
+        let path = args.out.dir()?.join(crate::foxglove::ROLLOUTS_MCAP);
+        crate::foxglove::write_rollouts(&path, &outcome)?;
+        vec![crate::foxglove::ROLLOUTS_MCAP.to_string()]
+    } else {
+        vec![]
+    };
+    for o in &mut outcome.outcomes {
+        o.scene_trace = None;
+    }
     if !setting.trace {
         outcome.setting.trace = false;
         for o in &mut outcome.outcomes {
@@ -709,6 +737,7 @@ fn evaluate_and_write(
         summary: EvalSummary::of(&outcome),
         eval: outcome,
         plots,
+        recordings,
     };
     write_results(args.out.dir()?, &results, args.json)
 }

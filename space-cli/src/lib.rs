@@ -20,6 +20,7 @@
 //! | `report.md` from the results | [`report`] |
 //! | the cache of datasets, checkpoints and evaluations | [`cache`] |
 //! | the replay tracking test on either arm | [`teleop`] |
+//! | `space eval --record`: rollouts.mcap for Foxglove's 3D panel | [`foxglove`] |
 //! | atomic `results.json` writes, progress bars | [`output`] |
 //! | where a run writes: dated folders, `latest`, `run.json`, `--overwrite` | [`rundir`] |
 //!
@@ -36,6 +37,7 @@ pub mod engine;
 pub mod eval;
 pub mod experiments;
 mod flags;
+pub mod foxglove;
 pub mod merge;
 pub mod output;
 mod plot;

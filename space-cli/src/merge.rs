@@ -175,6 +175,8 @@ fn merge_eval(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
         summary: EvalSummary::of(&merged),
         eval: merged,
         plots,
+        // each shard's rollouts.mcap stays in its folder
+        recordings: vec![],
     };
     crate::eval::write_results(args.out.dir()?, &results, args.json)
 }

@@ -363,6 +363,7 @@ pub(crate) mod tests {
             faults: vec![],
             stale_ticks: 0,
             gripper_closed: closes,
+            scene_trace: None,
         };
         let eval = |outcomes| EvalOutcome {
             setting: crate::experiments::tests::fr3_setting(),

@@ -290,6 +290,13 @@ impl Embodiment for AnyArm {
         }
     }
 
+    fn link_poses(&self, out: &mut Vec<Pose>) {
+        match self {
+            Self::Fr3(a) => a.link_poses(out),
+            Self::Ur5(a) => a.link_poses(out),
+        }
+    }
+
     fn info(&self) -> EmbodimentInfo {
         match self {
             Self::Fr3(a) => a.info(),

@@ -157,3 +157,63 @@ fn the_observed_last_delta_is_the_last_ticks_measured_motion() {
         assert_eq!(TaskObs::from_slice(old).unwrap().tcp_delta, Vec6::zeros());
     }
 }
+
+/// The scene trace only reads the state: a rollout with it is bit-for-bit
+/// the rollout without it. It holds the reset and every tick, the TCP of
+/// the path trace, every link (FR3: 7, near the base), the task's object
+/// and the default table.
+#[test]
+fn the_scene_trace_follows_the_rollout_without_changing_it() {
+    let task = Task::of(TaskKind::PnpBox);
+    let mut env = TaskEnv::fr3(task.clone(), &ArmSpec::default()).unwrap();
+    let mut expert = Expert::new(TaskKind::PnpBox, ExpertParams::default());
+    let mut exec = command_exec(1);
+    let mut run = |scene: bool| {
+        expert.reset();
+        let opts = RolloutOptions {
+            trace: true,
+            scene,
+            ..Default::default()
+        };
+        rollout(
+            &mut env,
+            &mut exec,
+            &mut expert,
+            task.eval_layout(2, 5),
+            opts,
+        )
+        .unwrap()
+    };
+    let plain = run(false);
+    let mut seen = run(true);
+    let trace = seen.scene_trace.take().expect("a scene trace");
+    assert!(plain.scene_trace.is_none());
+    assert_eq!(seen, plain, "recording the scene changes nothing");
+    assert_eq!(trace.frames.len() as u64, seen.ticks + 1);
+    assert_eq!(trace.frames[0].elapsed_s, 0.0);
+    let table = trace.table.as_ref().expect("the task's table");
+    assert_eq!(table.top_height, 0.0);
+    assert_eq!(trace.object_sizes_m.len(), 1);
+    assert!(trace.object_sizes_m[0].is_some());
+    assert_eq!(trace.fixture_sizes_m.len(), task.scene().fixtures.len());
+    for (k, f) in trace.frames.iter().enumerate() {
+        assert!((f.elapsed_s - k as f64 / 15.0).abs() < 1e-12);
+        assert_eq!(f.link_poses.len(), 7);
+        for p in &f.link_poses {
+            assert!(p.position.norm() < 1.5, "{p:?}");
+        }
+        assert_eq!(f.objects.len(), 1);
+        assert_eq!(f.fixtures.len(), trace.fixture_sizes_m.len());
+        if k > 0 {
+            let path = &seen.path_trace[k - 1];
+            for i in 0..3 {
+                assert_eq!(f.tcp.position[i].to_bits(), path[i].to_bits());
+                assert_eq!(f.objects[0].position[i].to_bits(), path[3 + i].to_bits());
+            }
+        }
+    }
+    // The TCP lies a hand's length past the last link.
+    let last = trace.frames.last().unwrap();
+    let d = (last.tcp.position - last.link_poses[6].position).norm();
+    assert!(d > 0.05 && d < 0.3, "{d}");
+}

@@ -283,6 +283,7 @@ impl Runner {
             adapter_file: None,
             faults: FaultPlan::default(),
             layouts: LayoutSet::Evaluation,
+            record: 0,
         };
         s.arm.config.control_rate_hz = deploy.rate_hz;
         s.arm.kp_scale = deploy.kp_scale;

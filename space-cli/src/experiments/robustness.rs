@@ -146,6 +146,7 @@ mod tests {
                 faults: vec![],
                 stale_ticks: 0,
                 gripper_closed: Some(true),
+                scene_trace: None,
             };
             crate::engine::EvalOutcome {
                 setting: s,

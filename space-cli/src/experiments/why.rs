@@ -187,6 +187,7 @@ mod tests {
                 faults: vec![],
                 stale_ticks: 0,
                 gripper_closed: Some(i < ok || i >= ok + never),
+                scene_trace: None,
             })
             .collect();
         EvalOutcome {

@@ -13,7 +13,7 @@ use crate::arm::SimArm;
 use crate::controller::{AnyController, Controller};
 use crate::faults::{FaultEvent, FaultPlan};
 use crate::plant::JointPlant;
-use crate::rapier::RapierPlant;
+use crate::rapier::{RapierPlant, TableConfig};
 use crate::robots::{self, AnyPlant, ArmSpec, Fr3Arm, Ur5Arm};
 use crate::{Error, Result};
 
@@ -31,6 +31,25 @@ pub trait Scene {
     fn grasped_object(&self) -> Option<usize>;
     /// Grasps made since the last reset.
     fn grasp_count(&self) -> u32;
+    /// Full edge lengths of object `i`, m (`None` where the scene does not
+    /// say; the default).
+    fn object_size(&self, i: usize) -> Option<Vector3<f64>> {
+        let _ = i;
+        None
+    }
+    /// Number of fixed boxes (0 by default).
+    fn num_fixtures(&self) -> usize {
+        0
+    }
+    /// Full edge lengths of fixture `i`, m (`None` by default).
+    fn fixture_size(&self, i: usize) -> Option<Vector3<f64>> {
+        let _ = i;
+        None
+    }
+    /// The table, if the scene has one (`None` by default).
+    fn table(&self) -> Option<&TableConfig> {
+        None
+    }
 }
 
 impl<const N: usize> Scene for RapierPlant<N> {
@@ -51,6 +70,18 @@ impl<const N: usize> Scene for RapierPlant<N> {
     }
     fn grasp_count(&self) -> u32 {
         RapierPlant::grasp_count(self)
+    }
+    fn object_size(&self, i: usize) -> Option<Vector3<f64>> {
+        RapierPlant::object_size(self, i)
+    }
+    fn num_fixtures(&self) -> usize {
+        RapierPlant::num_fixtures(self)
+    }
+    fn fixture_size(&self, i: usize) -> Option<Vector3<f64>> {
+        self.config().fixtures.get(i).map(|f| f.size)
+    }
+    fn table(&self) -> Option<&TableConfig> {
+        self.config().table.as_ref()
     }
 }
 
@@ -73,6 +104,18 @@ impl<const N: usize> Scene for AnyPlant<N> {
     }
     fn grasp_count(&self) -> u32 {
         self.rapier().map_or(0, |p| p.grasp_count())
+    }
+    fn object_size(&self, i: usize) -> Option<Vector3<f64>> {
+        self.rapier()?.object_size(i)
+    }
+    fn num_fixtures(&self) -> usize {
+        self.rapier().map_or(0, |p| p.num_fixtures())
+    }
+    fn fixture_size(&self, i: usize) -> Option<Vector3<f64>> {
+        Scene::fixture_size(self.rapier()?, i)
+    }
+    fn table(&self) -> Option<&TableConfig> {
+        Scene::table(self.rapier()?)
     }
 }
 
@@ -109,6 +152,13 @@ pub trait Embodiment: Arm {
     fn joint_positions(&self, out: &mut Vec<f64>);
     /// The finger opening now, m.
     fn finger_width(&self) -> f64;
+    /// The pose of every moving link's frame (link `i + 1`, the child of
+    /// joint `i`) in the base frame, true (no sensor noise), into `out`
+    /// (cleared first). The default leaves it empty: an embodiment without
+    /// links (a hand-held gripper).
+    fn link_poses(&self, out: &mut Vec<Pose>) {
+        out.clear();
+    }
     /// Metadata for recorded episodes.
     fn info(&self) -> EmbodimentInfo;
     /// Inject `plan`'s faults from the next episode on (see
@@ -177,6 +227,16 @@ impl<const N: usize> Embodiment for SimArm<N, AnyPlant<N>, AnyController<N>> {
 
     fn finger_width(&self) -> f64 {
         self.gripper_width()
+    }
+
+    /// The rapier plant's simulated bodies; on the nominal plant, the
+    /// model's forward kinematics at the true joint positions.
+    fn link_poses(&self, out: &mut Vec<Pose>) {
+        out.clear();
+        match self.plant().rapier() {
+            Some(p) => out.extend_from_slice(&p.link_poses()),
+            None => out.extend_from_slice(&self.model().link_poses(&self.plant().q())),
+        }
     }
 
     fn info(&self) -> EmbodimentInfo {

@@ -383,6 +383,18 @@ impl Scene for HandHeld {
     fn grasp_count(&self) -> u32 {
         self.gripper.grasps()
     }
+    fn object_size(&self, i: usize) -> Option<Vector3<f64>> {
+        self.scene.objects.get(i).map(|o| o.size)
+    }
+    fn num_fixtures(&self) -> usize {
+        self.boxes.fixtures.len()
+    }
+    fn fixture_size(&self, i: usize) -> Option<Vector3<f64>> {
+        self.scene.fixtures.get(i).map(|f| f.size)
+    }
+    fn table(&self) -> Option<&crate::rapier::TableConfig> {
+        self.scene.table.as_ref()
+    }
 }
 
 impl Arm for HandHeld {

@@ -9,12 +9,14 @@
 //! reason instead of aborting a sweep; a non-finite adapter state is
 //! reported the same way.
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use space_core::exec::Executor;
-use space_core::Policy;
+use space_core::{Policy, Pose};
 
 use super::{Embodiment, Layout, TaskEnv, TaskObs};
 use crate::faults::FaultEvent;
+use crate::rapier::TableConfig;
 use crate::Result;
 
 /// How a rollout ended.
@@ -73,6 +75,86 @@ pub struct RolloutOutcome {
     /// `None` in outcomes written before it was recorded (2026-12-17).
     #[serde(default)]
     pub gripper_closed: Option<bool>,
+    /// The scene at the reset and after every tick, for a viewer (`None`
+    /// unless [`RolloutOptions::scene`]; never serialised: it is recorded
+    /// to MCAP, not to results.json).
+    #[serde(skip)]
+    pub scene_trace: Option<SceneTrace>,
+}
+
+/// What a rollout's scene looked like, tick by tick
+/// ([`RolloutOptions::scene`]): the geometry once, then one
+/// [`SceneFrame`] at the reset and one after every tick.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneTrace {
+    /// The table, if the scene has one.
+    pub table: Option<TableConfig>,
+    /// Full edge lengths of every free object, m (`None` where the scene
+    /// does not say).
+    pub object_sizes_m: Vec<Option<Vector3<f64>>>,
+    /// Full edge lengths of every fixture, m.
+    pub fixture_sizes_m: Vec<Option<Vector3<f64>>>,
+    /// The state at the reset (`elapsed_s` 0), then after every tick.
+    pub frames: Vec<SceneFrame>,
+}
+
+/// The scene at one instant of a rollout; every pose in the base frame.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneFrame {
+    /// Time since the reset, s ([`TaskEnv::elapsed_s`]).
+    pub elapsed_s: f64,
+    /// The true pose of every moving link's frame
+    /// ([`Embodiment::link_poses`]; empty for an embodiment without links).
+    pub link_poses: Vec<Pose>,
+    /// The measured TCP pose (what the policy observes; the TCP columns of
+    /// [`RolloutOutcome::path_trace`] at the same tick).
+    pub tcp: Pose,
+    /// The finger opening, m.
+    pub finger_width_m: f64,
+    /// The pose of every free object's centre (identity where the scene
+    /// has none).
+    pub objects: Vec<Pose>,
+    /// The pose of every fixture's centre.
+    pub fixtures: Vec<Pose>,
+}
+
+impl SceneFrame {
+    /// The scene of `env` now.
+    pub fn of<E: Embodiment>(env: &TaskEnv<E>) -> Self {
+        let emb = env.embodiment();
+        let scene = emb.scene();
+        let mut link_poses = Vec::new();
+        emb.link_poses(&mut link_poses);
+        Self {
+            elapsed_s: env.elapsed_s(),
+            link_poses,
+            tcp: emb.tcp_to_base(),
+            finger_width_m: emb.finger_width(),
+            objects: (0..scene.num_objects())
+                .map(|i| scene.object_pose(i).unwrap_or_else(Pose::identity))
+                .collect(),
+            fixtures: (0..scene.num_fixtures())
+                .map(|i| scene.fixture_pose(i).unwrap_or_else(Pose::identity))
+                .collect(),
+        }
+    }
+}
+
+impl SceneTrace {
+    /// The geometry of `env`'s scene and its state now as the first frame.
+    pub fn start<E: Embodiment>(env: &TaskEnv<E>) -> Self {
+        let scene = env.embodiment().scene();
+        Self {
+            table: scene.table().cloned(),
+            object_sizes_m: (0..scene.num_objects())
+                .map(|i| scene.object_size(i))
+                .collect(),
+            fixture_sizes_m: (0..scene.num_fixtures())
+                .map(|i| scene.fixture_size(i))
+                .collect(),
+            frames: vec![SceneFrame::of(env)],
+        }
+    }
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -89,6 +171,10 @@ pub struct RolloutOptions {
     pub continuous: bool,
     /// Record the adapter bias and gripper target per tick. Default false.
     pub trace: bool,
+    /// Record the scene at the reset and after every tick
+    /// ([`RolloutOutcome::scene_trace`], for a viewer). Only reads the
+    /// state: the rollout is the same with it or without. Default false.
+    pub scene: bool,
 }
 
 /// Roll `policy` out on `env` from `layout` through `exec` (see the module
@@ -121,6 +207,7 @@ where
     let (mut err_sum, mut err_n) = (0.0, 0usize);
     let mut stale_ticks = 0;
     let mut gripper_closed = false;
+    let mut scene_trace = options.scene.then(|| SceneTrace::start(env));
     while !env.done() {
         match exec.tick(env, policy) {
             Ok(report) => {
@@ -141,6 +228,9 @@ where
                     let o = env.obs();
                     let (t, b) = (o.tcp.position, o.object.position);
                     path_trace.push([t.x, t.y, t.z, b.x, b.y, b.z]);
+                }
+                if let Some(s) = &mut scene_trace {
+                    s.frames.push(SceneFrame::of(env));
                 }
                 if let Some(a) = exec.adapter() {
                     if !(a.w().iter().all(|v| v.is_finite()) && a.b().iter().all(|v| v.is_finite()))
@@ -178,6 +268,7 @@ where
         faults: env.embodiment().fault_events().to_vec(),
         stale_ticks,
         gripper_closed: Some(gripper_closed),
+        scene_trace,
     })
 }
 
@@ -333,6 +424,7 @@ mod tests {
             faults: vec![],
             stale_ticks: 0,
             gripper_closed: Some(false),
+            scene_trace: None,
         };
         assert_eq!(median_completion_s(&[o(None)]), None);
         assert_eq!(
