@@ -86,8 +86,8 @@ pub struct EvalArgs {
     #[arg(long)]
     trace: bool,
     /// Write rollouts.mcap beside results.json for the first N rollouts
-    /// (index below N; a shard records its own of them): per tick the link, TCP and
-    /// object poses (/tf), the table, objects, fixtures, fingers and TCP
+    /// (index below N; a shard records its own of them): per tick the link and TCP
+    /// frames (/tf), the table, objects, fixtures, fingers and TCP
     /// path (/scene) and each rollout's start and end (/annotations), as
     /// Foxglove messages (open it in Foxglove, 3D panel, fixed frame `base`).
     /// 0: none.
