@@ -347,6 +347,15 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
             let svg = std::fs::read_to_string(out.join(p.as_str().unwrap())).unwrap();
             assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{p}");
         }
+        // one representative condition's rollout paths per experiment
+        let paths = format!("plots/{}-paths.svg", e["id"].as_str().unwrap());
+        assert!(
+            e["plots"].as_array().unwrap().iter().any(|p| p == &paths),
+            "{paths} in {}",
+            e["plots"]
+        );
+        let svg = std::fs::read_to_string(out.join(&paths)).unwrap();
+        assert!(svg.contains("top view") && svg.contains("side view"));
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("| experiment | claim | rule | measured | 95 % interval | verdict |"));

@@ -325,6 +325,74 @@ impl Runner {
                 .insert(id.clone(), Measurement::rate(Pooled::of(&evals)));
             m.evals.insert(id, evals);
         }
+        self.paths(spec, task, models, m)
+    }
+
+    /// At most this many traced rollouts draw an experiment's path plot.
+    const PATH_ROLLOUTS: usize = 10;
+
+    /// The experiment's path plot (`plots/ID-paths.svg`, once, on its first
+    /// task): the top and side views of the TCP and object paths of the
+    /// first [`Self::PATH_ROLLOUTS`] rollouts of one representative
+    /// condition (its first SPACE condition, else its first rollout
+    /// condition), first training seed, traced in a cached evaluation of
+    /// their own (the measured conditions are not traced, so their cache
+    /// keys do not change).
+    fn paths(
+        &self,
+        spec: &ExperimentSpec,
+        task: TaskKind,
+        models: &Models,
+        m: &mut Measured,
+    ) -> Result<()> {
+        let file = format!("plots/{}-paths.svg", spec.id);
+        if m.plots.contains(&file) {
+            return Ok(());
+        }
+        let rollouts = || {
+            spec.conditions
+                .iter()
+                .filter(|c| matches!(c.how, How::Rollouts { .. }))
+        };
+        let Some(c) = rollouts()
+            .find(|c| c.bar.is_some_and(|(_, g)| g == spec::SPACE))
+            .or_else(|| rollouts().next())
+        else {
+            return Ok(());
+        };
+        let How::Rollouts { policy, cache, .. } = c.how else {
+            return Ok(());
+        };
+        let Some(model) = models.get(policy)?.first() else {
+            return Ok(());
+        };
+        let mut setting = self.setting(c, task)?;
+        setting.trace = true;
+        setting.rollouts = setting.rollouts.min(Self::PATH_ROLLOUTS);
+        let key = format!("{}-paths-s0", expand(cache, Some(task)));
+        let eval = self
+            .cache
+            .eval(&key, model, &setting, &self.pool, &|x| self.status(x))?;
+        let paths: Vec<plot::RolloutPath<'_>> = eval
+            .outcomes
+            .iter()
+            .filter(|o| !o.path_trace.is_empty())
+            .map(|o| plot::RolloutPath {
+                path: &o.path_trace,
+                success: o.success,
+            })
+            .collect();
+        let label = fill(c.label, &|n| m.var(n, Some(task)))?;
+        plot::rollout_paths(
+            &self.out.join(&file),
+            &format!(
+                "{} — {label} ({}, training seed 0)",
+                spec.title,
+                task.name()
+            ),
+            &paths,
+        )?;
+        m.plots.push(file);
         Ok(())
     }
 
