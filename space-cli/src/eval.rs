@@ -235,15 +235,7 @@ pub(crate) const PATHS_SVG: &str = "paths.svg";
 /// Draw `out/paths.svg` from the path traces of `outcome`'s rollouts, if
 /// they have any; the plot's file name, for [`EvalResults::plots`].
 pub(crate) fn draw_paths(out: &Path, outcome: &EvalOutcome) -> Result<Vec<String>> {
-    let rollouts: Vec<crate::plot::RolloutPath<'_>> = outcome
-        .outcomes
-        .iter()
-        .filter(|o| !o.path_trace.is_empty())
-        .map(|o| crate::plot::RolloutPath {
-            path: &o.path_trace,
-            success: o.success,
-        })
-        .collect();
+    let rollouts = crate::plot::RolloutPath::of(&outcome.outcomes);
     if rollouts.is_empty() {
         return Ok(vec![]);
     }

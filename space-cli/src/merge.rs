@@ -31,10 +31,23 @@ enum Kind {
     Reproduce,
 }
 
-fn kind_of(dir: &Path) -> Result<Kind> {
+/// What `dir` holds, and the shard its results.json records (if any).
+fn kind_of(dir: &Path) -> Result<(Kind, Option<Shard>)> {
     let results = dir.join("results.json");
+    let shard_of = |v: &serde_json::Value| -> Result<Option<Shard>> {
+        v.get("shard")
+            .map(|s| {
+                serde_json::from_value(s.clone())
+                    .with_context(|| format!("{}: unreadable shard", results.display()))
+            })
+            .transpose()
+    };
     if dir.join("episodes.mcap").exists() {
-        return Ok(Kind::Record);
+        let shard = match read::<serde_json::Value>(dir) {
+            Ok(v) => shard_of(&v)?,
+            Err(_) => None,
+        };
+        return Ok((Kind::Record, shard));
     }
     let text = std::fs::read_to_string(&results).with_context(|| {
         format!(
@@ -44,16 +57,17 @@ fn kind_of(dir: &Path) -> Result<Kind> {
     })?;
     let v: serde_json::Value = serde_json::from_str(&text)
         .with_context(|| format!("{} is not valid JSON", results.display()))?;
-    if v.get("experiments").is_some() {
-        Ok(Kind::Reproduce)
+    let kind = if v.get("experiments").is_some() {
+        Kind::Reproduce
     } else if v.get("eval").is_some() {
-        Ok(Kind::Eval)
+        Kind::Eval
     } else {
         anyhow::bail!(
             "{} is not the results of record, eval or reproduce",
             results.display()
         )
-    }
+    };
+    Ok((kind, shard_of(&v)?))
 }
 
 fn read<T: serde::de::DeserializeOwned>(dir: &Path) -> Result<T> {
@@ -63,21 +77,15 @@ fn read<T: serde::de::DeserializeOwned>(dir: &Path) -> Result<T> {
     serde_json::from_str(&text).with_context(|| format!("cannot parse {}", p.display()))
 }
 
-/// Check that the folders `inputs` hold every shard of one cut exactly
-/// once (from the `shard` each results.json records; folders without one
-/// are not checked).
-fn check_shards(inputs: &[PathBuf]) -> Result<()> {
-    let mut shards = Vec::new();
-    for d in inputs {
-        let Ok(v) = read::<serde_json::Value>(d) else {
-            continue;
-        };
-        if let Some(s) = v.get("shard") {
-            let s: Shard = serde_json::from_value(s.clone())
-                .with_context(|| format!("{}: unreadable shard", d.display()))?;
-            shards.push((s, d));
-        }
-    }
+/// Check that the folders `inputs`, whose results.json recorded `shards`,
+/// hold every shard of one cut exactly once (folders without a recorded
+/// shard are not checked).
+fn check_shards(inputs: &[PathBuf], shards: &[Option<Shard>]) -> Result<()> {
+    let shards: Vec<(Shard, &PathBuf)> = shards
+        .iter()
+        .zip(inputs)
+        .filter_map(|(s, d)| s.map(|s| (s, d)))
+        .collect();
     let Some(&(first, _)) = shards.first() else {
         return Ok(());
     };
@@ -110,12 +118,14 @@ fn check_shards(inputs: &[PathBuf]) -> Result<()> {
 
 /// Run `space merge`.
 pub fn run(args: &MergeArgs) -> Result<()> {
-    let kinds = args
+    let (kinds, shards): (Vec<Kind>, Vec<Option<Shard>>) = args
         .inputs
         .iter()
         .map(|d| kind_of(d))
-        .collect::<Result<Vec<_>>>()?;
-    check_shards(&args.inputs)?;
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .unzip();
+    check_shards(&args.inputs, &shards)?;
     args.out.resolve("merge", args, &["json"])?;
     match kinds[0] {
         Kind::Record => merge_record(args, &kinds),

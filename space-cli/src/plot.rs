@@ -333,6 +333,22 @@ pub(crate) struct RolloutPath<'a> {
     pub(crate) success: bool,
 }
 
+impl<'a> RolloutPath<'a> {
+    /// The paths of the rollouts of `outcomes` that traced one.
+    pub(crate) fn of(
+        outcomes: &'a [space_sim::tasks::rollout::RolloutOutcome],
+    ) -> Vec<RolloutPath<'a>> {
+        outcomes
+            .iter()
+            .filter(|o| !o.path_trace.is_empty())
+            .map(|o| RolloutPath {
+                path: &o.path_trace,
+                success: o.success,
+            })
+            .collect()
+    }
+}
+
 /// Success green, failure red.
 const OUTCOME: [RGBColor; 2] = [RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
 

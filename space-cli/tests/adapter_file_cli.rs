@@ -8,7 +8,7 @@
 use std::path::Path;
 
 mod common;
-use common::{json, ok, space, stderr};
+use common::{json, ok, space, stderr, train_tiny};
 
 fn calibrate(out: &Path, extra: &[&str]) {
     ok(space()
@@ -63,22 +63,7 @@ fn eval_refuses_an_adapter_from_another_robot_or_rate() {
     assert_eq!(v["w"][3], results["w0"][3]);
 
     // A small Δp policy for the FR3.
-    ok(space()
-        .args([
-            "train",
-            "--epochs",
-            "1",
-            "--steps-per-epoch",
-            "2",
-            "--batch",
-            "32",
-            "--source",
-        ])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets-sample/fr3-pnp-box"))
-        .arg("--out")
-        .arg(d.join("train"))
-        .output()
-        .unwrap());
+    train_tiny(&d.join("train"), &["--batch", "32"]);
     let model = d.join("train/model");
 
     // UR5 adapter on the FR3: refused, before any rollout.

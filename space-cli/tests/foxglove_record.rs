@@ -10,26 +10,8 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use common::{json, ok, space};
+use common::{json, ok, space, train_tiny};
 use serde_json::Value;
-
-fn train(out: &Path) {
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets-sample/fr3-pnp-box");
-    ok(space()
-        .args([
-            "train",
-            "--epochs",
-            "1",
-            "--steps-per-epoch",
-            "2",
-            "--source",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap());
-}
 
 fn eval(model: &Path, out: &Path, extra: &[&str]) -> Value {
     ok(space()
@@ -105,7 +87,7 @@ fn read_mcap(path: &Path) -> Vec<Msg> {
 fn eval_record_writes_an_mcap_foxglove_shows_and_no_record_writes_none() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    train(&d.join("train"));
+    train_tiny(&d.join("train"), &[]);
     let model = d.join("train/model");
 
     // Default: no recording.

@@ -387,7 +387,7 @@ fn reproduce_writes_report_plots_and_results_and_resumes_from_its_cache() {
 /// configuration is refused (exit 2) unless `--overwrite`.
 #[test]
 fn runs_without_out_are_kept_in_dated_folders_and_eval_reads_the_latest_train() {
-    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets-sample/fr3-pnp-box");
+    let sample = common::sample();
     let cwd = tempfile::tempdir().unwrap();
     let train = |extra: &[&str]| {
         space()

@@ -4,16 +4,11 @@
 //! the curves as SVG, the full configuration in results.json, determinism,
 //! and a killed run that resumes to the uninterrupted run's best.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{json, ok, run_ok, space, space_child};
-
-/// The 20-demo sample dataset of the repository.
-fn sample() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets-sample/fr3-pnp-box")
-}
+use common::{json, ok, run_ok, sample, space, space_child};
 
 /// `space train` on the sample with a small budget and `extra` flags,
 /// checked to succeed; its results.json.

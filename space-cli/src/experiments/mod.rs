@@ -373,15 +373,7 @@ impl Runner {
         let eval = self
             .cache
             .eval(&key, model, &setting, &self.pool, &|x| self.status(x))?;
-        let paths: Vec<plot::RolloutPath<'_>> = eval
-            .outcomes
-            .iter()
-            .filter(|o| !o.path_trace.is_empty())
-            .map(|o| plot::RolloutPath {
-                path: &o.path_trace,
-                success: o.success,
-            })
-            .collect();
+        let paths = plot::RolloutPath::of(&eval.outcomes);
         let label = fill(c.label, &|n| m.var(n, Some(task)))?;
         plot::rollout_paths(
             &self.out.join(&file),

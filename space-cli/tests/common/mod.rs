@@ -5,6 +5,31 @@
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
+/// The 20-demo FR3 sample dataset of the repository.
+pub(crate) fn sample() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets-sample/fr3-pnp-box")
+}
+
+/// `space train` on [`sample`] with the smallest budget (1 epoch of 2
+/// steps) and `extra` flags into `out`, checked to succeed.
+pub(crate) fn train_tiny(out: &Path, extra: &[&str]) {
+    ok(space()
+        .args([
+            "train",
+            "--epochs",
+            "1",
+            "--steps-per-epoch",
+            "2",
+            "--source",
+        ])
+        .arg(sample())
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap());
+}
+
 /// The `space` binary (`.output()` captures stdout and stderr).
 pub(crate) fn space() -> Command {
     Command::new(env!("CARGO_BIN_EXE_space"))
