@@ -17,7 +17,9 @@ use space_core::{
 };
 use space_policy::MlpPolicy;
 use space_sim::robots::ArmSpec;
-use space_sim::tasks::rollout::{rollout, RolloutOptions, RolloutOutcome};
+use space_sim::tasks::rollout::{
+    rollout, rollout_watched, RolloutOptions, RolloutOutcome, SceneFrame, SceneTrace,
+};
 use space_sim::tasks::{Layout, Task, TaskConfig, TaskObs};
 use space_sim::{AnyTaskEnv, FaultPlan, RobotKind};
 
@@ -635,9 +637,33 @@ pub fn evaluate(
     shard: Shard,
     progress: &(dyn Fn() + Sync),
 ) -> Result<EvalOutcome> {
+    evaluate_watched(setting, policy, shard, progress, None)
+}
+
+/// Sees an evaluation's rollouts while they run (`space eval --live`):
+/// each rollout's start, its scene at the reset and after every tick, and
+/// its end. A watched evaluation runs its rollouts one after another.
+pub trait EvalWatcher {
+    /// Rollout `index` starts at `layout`.
+    fn begin(&mut self, index: usize, layout: &Layout);
+    /// The scene (`trace`'s geometry) at `frame`.
+    fn frame(&mut self, trace: &SceneTrace, frame: &SceneFrame);
+    /// The rollout that began last ended with `outcome`.
+    fn end(&mut self, outcome: &RolloutOutcome);
+}
+
+/// [`evaluate`], showing every rollout to `watch` (if any) as it runs;
+/// the same outcome as [`evaluate`].
+pub fn evaluate_watched(
+    setting: &EvalSetting,
+    policy: &SimPolicy,
+    shard: Shard,
+    progress: &(dyn Fn() + Sync),
+    watch: Option<&mut dyn EvalWatcher>,
+) -> Result<EvalOutcome> {
     check_target(setting, policy)?;
     let prepared = prepare(setting)?;
-    evaluate_prepared(setting, &prepared, policy, shard, progress)
+    evaluate_prepared_watched(setting, &prepared, policy, shard, progress, watch)
 }
 
 /// Fails when the setting's executor cannot run `policy`'s actions.
@@ -666,6 +692,17 @@ pub fn evaluate_prepared(
     shard: Shard,
     progress: &(dyn Fn() + Sync),
 ) -> Result<EvalOutcome> {
+    evaluate_prepared_watched(setting, prepared, policy, shard, progress, None)
+}
+
+fn evaluate_prepared_watched(
+    setting: &EvalSetting,
+    prepared: &Prepared,
+    policy: &SimPolicy,
+    shard: Shard,
+    progress: &(dyn Fn() + Sync),
+    mut watch: Option<&mut dyn EvalWatcher>,
+) -> Result<EvalOutcome> {
     check_target(setting, policy)?;
     let Prepared {
         adapter,
@@ -686,19 +723,30 @@ pub fn evaluate_prepared(
         trace: setting.trace,
         scene: i < setting.record,
     };
-    let outcomes: Vec<RolloutOutcome> = if setting.continuous {
+    let outcomes: Vec<RolloutOutcome> = if setting.continuous || watch.is_some() {
         let mut env = rollout_env(setting, &task, spec)?;
         let mut exec = make_exec()?;
         let mut pol = policy.clone();
         let mut out = Vec::new();
         for &i in &indices {
-            out.push(rollout(
-                &mut env,
-                &mut exec,
-                &mut pol,
-                layout(i),
-                options(i),
-            )?);
+            let at = layout(i);
+            let o = match watch.as_deref_mut() {
+                Some(w) => {
+                    w.begin(i, &at);
+                    let o = rollout_watched(
+                        &mut env,
+                        &mut exec,
+                        &mut pol,
+                        at,
+                        options(i),
+                        Some(&mut |t: &SceneTrace, f: &SceneFrame| w.frame(t, f)),
+                    )?;
+                    w.end(&o);
+                    o
+                }
+                None => rollout(&mut env, &mut exec, &mut pol, at, options(i))?,
+            };
+            out.push(o);
             progress();
         }
         out

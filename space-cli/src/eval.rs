@@ -94,6 +94,18 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0, value_name = "N")]
     #[serde(skip_serializing_if = "is_zero")]
     record: usize,
+    /// Stream the rollouts to a Foxglove app while they run, served on
+    /// HOST:PORT (default 127.0.0.1:8765; port 0: any free one): waits for
+    /// the app to connect, then runs the rollouts one after another in
+    /// real time (see --live-speed). The same messages as --record.
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1,
+          default_missing_value = crate::live::DEFAULT_ADDR)]
+    #[serde(skip)]
+    live: Option<String>,
+    /// With --live: simulated seconds per wall-clock second (1: real time).
+    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    #[serde(skip)]
+    live_speed: f64,
     /// Faults to inject into every rollout: none, standard (all of them),
     /// dropout, latency, torque, slip (one part of the standard mix), or a
     /// TOML file with a `FaultPlan` (see `space_sim::faults`).
@@ -702,7 +714,17 @@ fn evaluate_and_write(
         trace: true,
         ..setting.clone()
     };
-    let mut outcome = pool.install(|| engine::evaluate(&traced, policy, shard, &|| pb.inc(1)))?;
+    let mut outcome = match &args.live {
+        Some(addr) => {
+            let mut live = pb.suspend(|| crate::live::Live::start(addr, args.live_speed))?;
+            let o = pool.install(|| {
+                engine::evaluate_watched(&traced, policy, shard, &|| pb.inc(1), Some(&mut live))
+            })?;
+            live.finish();
+            o
+        }
+        None => pool.install(|| engine::evaluate(&traced, policy, shard, &|| pb.inc(1)))?,
+    };
     pb.finish_and_clear();
     let plots = draw_paths(args.out.dir()?, &outcome)?;
     let recordings = if setting.record > 0 {

@@ -38,6 +38,7 @@ pub mod eval;
 pub mod experiments;
 mod flags;
 pub mod foxglove;
+pub mod live;
 pub mod merge;
 pub mod output;
 mod plot;

@@ -8,15 +8,17 @@ use crate::output::write_results;
 use crate::rundir::OutArgs;
 use crate::sim::{Robot, RobotArgs, RobotFlag, ARM_FLAGS};
 use crate::usage;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 use space_core::dataset::{ChunkCompression, DatasetWriter, Episode, WriterOptions};
 use space_core::range::WORKER_THREADS;
 use space_sim::robots::{ArmSpec, PlantKind};
 use space_sim::tasks::record::{
-    record_observed, Fleet, LayoutMode, Perturbations, RecordConfig, RecordStats, Source,
+    record_observed, record_scenes, Fleet, LayoutMode, Perturbations, RecordConfig, RecordStats,
+    Source,
 };
+use space_sim::tasks::rollout::SceneTrace;
 use space_sim::tasks::{TaskConfig, TaskKind};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -76,6 +78,12 @@ pub struct RecordArgs {
     #[arg(long, default_value_t = ChunkCompression::None,
           value_parser = typed::<ChunkCompression>(ChunkCompression::NAMES))]
     compression: ChunkCompression,
+    /// Do not write demos.mcap, the demonstrations as Foxglove scenes (the
+    /// arm's frames, the table, objects, fingers and TCP path, each episode
+    /// on its own time range; open it in Foxglove, 3D panel, fixed frame
+    /// `base`). About as large as episodes.mcap.
+    #[arg(long)]
+    no_view: bool,
     #[command(flatten)]
     #[serde(skip)]
     out: OutArgs,
@@ -90,6 +98,9 @@ struct RecordResults<'a> {
     config: &'a RecordConfig,
     shard: Shard,
     dataset: PathBuf,
+    /// demos.mcap, unless --no-view.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    view: Option<PathBuf>,
     stats: &'a RecordStats,
     success_rate: f64,
     median_completion_s: Option<f64>,
@@ -109,8 +120,8 @@ pub(crate) fn dataset_path(p: &Path) -> PathBuf {
 pub fn run(args: &RecordArgs) -> Result<()> {
     let (source, arm) = recording_robot(args)?;
     let (config, shard) = record_config(args, source, arm)?;
-    let (episodes, stats) = record_with_progress(args, &config)?;
-    write_outputs(args, &config, shard, &episodes, &stats)
+    let (episodes, scenes, stats) = record_with_progress(args, &config)?;
+    write_outputs(args, &config, shard, &episodes, &scenes, &stats)
 }
 
 /// The recording source and arm from the robot flags (`--robot hand` takes
@@ -236,7 +247,7 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
 fn record_with_progress(
     args: &RecordArgs,
     config: &RecordConfig,
-) -> Result<(Vec<Episode>, RecordStats)> {
+) -> Result<space_sim::tasks::record::Recorded> {
     args.out
         .resolve("record", args, &["json", "threads", "shard"])?;
     // successful demos of the episodes asked for, with the attempts (the
@@ -260,13 +271,19 @@ fn record_with_progress(
     pb.set_prefix("0");
     pb.enable_steady_tick(Duration::from_millis(200));
     let attempts = std::sync::atomic::AtomicU64::new(0);
-    let (episodes, stats) = record_observed(config, &|ok| {
+    let on_attempt = |ok| {
         let n = attempts.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         pb.set_prefix(n.to_string());
         if ok && pb.position() < config.episodes as u64 {
             pb.inc(1);
         }
-    })?;
+    };
+    let (episodes, scenes, stats) = if args.no_view {
+        let (e, s) = record_observed(config, &on_attempt)?;
+        (e, vec![], s)
+    } else {
+        record_scenes(config, &on_attempt)?
+    };
     pb.finish_and_clear();
     if episodes.len() < config.episodes {
         anyhow::bail!(
@@ -278,7 +295,7 @@ fn record_with_progress(
             config.episodes
         );
     }
-    Ok((episodes, stats))
+    Ok((episodes, scenes, stats))
 }
 
 /// Write episodes.mcap and results.json, and print the summary.
@@ -287,6 +304,7 @@ fn write_outputs(
     config: &RecordConfig,
     shard: Shard,
     episodes: &[Episode],
+    scenes: &[SceneTrace],
     stats: &RecordStats,
 ) -> Result<()> {
     let kind = args.task;
@@ -301,11 +319,21 @@ fn write_outputs(
         writer.write_episode(e)?;
     }
     writer.finish()?;
+    let view = if args.no_view {
+        None
+    } else {
+        let path = args.out.dir()?.join(crate::foxglove::DEMOS_MCAP);
+        let bytes = crate::foxglove::demos_mcap(episodes, scenes)?;
+        space_core::util::write_atomic(&path, &bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Some(path)
+    };
     let results = RecordResults {
         args,
         config,
         shard,
         dataset: dataset.clone(),
+        view: view.clone(),
         stats,
         success_rate: stats.success_rate(),
         median_completion_s: stats.median_completion_s(),
@@ -323,7 +351,15 @@ fn write_outputs(
                 .unwrap_or_else(|| "-".into()),
             stats.wall_time_s
         );
-        println!("Wrote {} and {}", dataset.display(), path.display());
+        match &view {
+            Some(v) => println!(
+                "Wrote {}, {} (open in Foxglove) and {}",
+                dataset.display(),
+                v.display(),
+                path.display()
+            ),
+            None => println!("Wrote {} and {}", dataset.display(), path.display()),
+        }
     }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! `space eval --record N` writes rollouts.mcap that a third-party reader
 //! (the `mcap` crate) reads as Foxglove messages: the three schemas by
-//! name, JSON throughout, every transform chaining to `base`, the TCP
+//! name, protobuf with the schemas embedded, every transform chaining to `base`, the TCP
 //! where the rollout's path trace has it, the rollouts on separate time
 //! ranges, the table and the object in the scene; results.json links it.
 //! Without `--record` no file is written.
@@ -11,6 +11,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use common::{json, ok, space, train_tiny};
+use foxglove::schemas::{FrameTransform, Log, SceneUpdate, Timestamp};
+use foxglove::Decode;
 use serde_json::Value;
 
 fn eval(model: &Path, out: &Path, extra: &[&str]) -> Value {
@@ -36,11 +38,21 @@ fn eval(model: &Path, out: &Path, extra: &[&str]) -> Value {
     json(&out.join("results.json"))
 }
 
-/// One message of the file: topic, schema name, log time, parsed JSON.
+/// One message of the file: topic, log time, the decoded message.
 struct Msg {
     topic: String,
     log_time: u64,
-    data: Value,
+    data: Data,
+}
+
+enum Data {
+    Tf(FrameTransform),
+    Scene(SceneUpdate),
+    Note(Log),
+}
+
+fn ns(t: &Option<Timestamp>) -> u64 {
+    t.expect("a timestamp").total_nanos()
 }
 
 fn read_mcap(path: &Path) -> Vec<Msg> {
@@ -53,27 +65,29 @@ fn read_mcap(path: &Path) -> Vec<Msg> {
             .schema
             .as_ref()
             .expect("every channel has a schema");
-        let expected = match m.channel.topic.as_str() {
-            "/tf" => "foxglove.FrameTransform",
-            "/scene" => "foxglove.SceneUpdate",
-            "/annotations" => "foxglove.Log",
-            t => panic!("unexpected topic {t}"),
-        };
-        assert_eq!(schema.name, expected);
-        assert_eq!(schema.encoding, "jsonschema");
-        assert_eq!(m.channel.message_encoding, "json");
-        let _: Value = serde_json::from_slice(&schema.data).expect("the schema is JSON");
-        let data: Value = serde_json::from_slice(&m.data).expect("every message is JSON");
-        // the timestamps inside are the log time
-        let ns =
-            |ts: &Value| ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
-        if m.channel.topic == "/scene" {
-            for e in data["entities"].as_array().unwrap() {
-                assert_eq!(ns(&e["timestamp"]), m.log_time, "/scene");
+        assert_eq!(schema.encoding, "protobuf");
+        assert_eq!(m.channel.message_encoding, "protobuf");
+        assert!(!schema.data.is_empty(), "the schema is embedded");
+        let data = match (m.channel.topic.as_str(), schema.name.as_str()) {
+            ("/tf", "foxglove.FrameTransform") => {
+                let t = FrameTransform::decode(&m.data[..]).unwrap();
+                assert_eq!(ns(&t.timestamp), m.log_time, "/tf");
+                Data::Tf(t)
             }
-        } else {
-            assert_eq!(ns(&data["timestamp"]), m.log_time, "{}", m.channel.topic);
-        }
+            ("/scene", "foxglove.SceneUpdate") => {
+                let u = SceneUpdate::decode(&m.data[..]).unwrap();
+                for e in &u.entities {
+                    assert_eq!(ns(&e.timestamp), m.log_time, "/scene");
+                }
+                Data::Scene(u)
+            }
+            ("/annotations", "foxglove.Log") => {
+                let l = Log::decode(&m.data[..]).unwrap();
+                assert_eq!(ns(&l.timestamp), m.log_time, "/annotations");
+                Data::Note(l)
+            }
+            (t, s) => panic!("unexpected topic {t} with schema {s}"),
+        };
         out.push(Msg {
             topic: m.channel.topic.clone(),
             log_time: m.log_time,
@@ -125,21 +139,25 @@ fn eval_record_writes_an_mcap_foxglove_shows_and_no_record_writes_none() {
         .collect();
     assert!(ranges[0].0 < ranges[0].1 && ranges[0].1 < ranges[1].0 && ranges[1].0 < ranges[1].1);
     assert!(ranges[1].0 - ranges[0].1 >= 1_000_000_000, "{ranges:?}");
+    let log_of = |m: &Msg| match &m.data {
+        Data::Note(l) => l.clone(),
+        _ => unreachable!(),
+    };
     for (k, p) in notes.chunks(2).enumerate() {
-        let start = p[0].data["message"].as_str().unwrap();
+        let (first, last) = (log_of(p[0]), log_of(p[1]));
         assert!(
-            start.contains(&format!("rollout {k}")) && start.contains("seed"),
-            "{start}"
+            first.message.contains(&format!("rollout {k}")) && first.message.contains("seed"),
+            "{}",
+            first.message
         );
-        assert_eq!(p[0].data["level"], 2);
-        let end = p[1].data["message"].as_str().unwrap();
+        assert_eq!(first.level, 2);
         let o = &r["eval"]["outcomes"][k];
         if o["success"].as_bool().unwrap() {
-            assert!(end.contains("success"), "{end}");
-            assert_eq!(p[1].data["level"], 2);
+            assert!(last.message.contains("success"), "{}", last.message);
+            assert_eq!(last.level, 2);
         } else {
-            assert!(end.contains("failure"), "{end}");
-            assert_eq!(p[1].data["level"], 3);
+            assert!(last.message.contains("failure"), "{}", last.message);
+            assert_eq!(last.level, 3);
         }
     }
     let rollout_of = |t: u64| {
@@ -152,26 +170,23 @@ fn eval_record_writes_an_mcap_foxglove_shows_and_no_record_writes_none() {
     // Every transform chains to `base`.
     let mut parent: BTreeMap<String, String> = BTreeMap::new();
     let mut tcp: Vec<Vec<[f64; 3]>> = vec![vec![], vec![]];
-    for m in msgs.iter().filter(|m| m.topic == "/tf") {
-        let child = m.data["child_frame_id"].as_str().unwrap().to_string();
-        let p = m.data["parent_frame_id"].as_str().unwrap().to_string();
-        assert_ne!(child, p);
-        let q = &m.data["rotation"];
-        let n: f64 = ["x", "y", "z", "w"]
-            .iter()
-            .map(|k| q[k].as_f64().unwrap().powi(2))
-            .sum();
-        assert!((n - 1.0).abs() < 1e-9, "unit quaternion: {q}");
+    for m in &msgs {
+        let Data::Tf(t) = &m.data else { continue };
+        let child = t.child_frame_id.clone();
+        assert_ne!(child, t.parent_frame_id);
+        let q = t.rotation.unwrap();
+        let n = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+        assert!((n - 1.0).abs() < 1e-9, "unit quaternion: {q:?}");
         if child == "tcp" {
-            let t = &m.data["translation"];
-            let xyz = ["x", "y", "z"].map(|k| t[k].as_f64().unwrap());
+            let v = t.translation.unwrap();
+            let xyz = [v.x, v.y, v.z];
             assert!(
                 xyz.iter().map(|v| v * v).sum::<f64>().sqrt() < 1.5,
                 "{xyz:?}"
             );
             tcp[rollout_of(m.log_time)].push(xyz);
         }
-        parent.insert(child, p);
+        parent.insert(child, t.parent_frame_id.clone());
     }
     let frames: BTreeSet<&str> = parent.keys().map(String::as_str).collect();
     for f in ["tcp", "link1", "link7"] {
@@ -204,61 +219,88 @@ fn eval_record_writes_an_mcap_foxglove_shows_and_no_record_writes_none() {
     }
 
     // The scene: the table (top at z = 0), the object, the fingers, the
-    // path at least at the end of each rollout, and stable ids.
-    let scenes: Vec<&Msg> = msgs.iter().filter(|m| m.topic == "/scene").collect();
-    assert_eq!(scenes.len(), tcp[0].len() + tcp[1].len());
+    // policy's plan, the path every few ticks (grey) and once more at each rollout's end,
+    // coloured by its outcome, and stable ids.
+    let scenes: Vec<(&Msg, &SceneUpdate)> = msgs
+        .iter()
+        .filter_map(|m| match &m.data {
+            Data::Scene(u) => Some((m, u)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(scenes.len(), tcp[0].len() + tcp[1].len() + 2);
     let mut paths = 0;
-    for s in &scenes {
-        let entities = s.data["entities"].as_array().unwrap();
-        let ids: BTreeSet<&str> = entities.iter().map(|e| e["id"].as_str().unwrap()).collect();
-        assert_eq!(ids.len(), entities.len(), "ids are unique in an update");
+    let mut ends = Vec::new();
+    let (mut plans, mut no_plan) = (0, Vec::new());
+    for (m, s) in &scenes {
+        let ids: BTreeSet<&str> = s.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids.len(), s.entities.len(), "ids are unique in an update");
+        for e in &s.entities {
+            assert_eq!(e.frame_id, "base");
+            assert!(e.arrows.is_empty() && e.spheres.is_empty() && e.cylinders.is_empty());
+            assert!(e.triangles.is_empty() && e.texts.is_empty() && e.models.is_empty());
+            assert!(e.metadata.is_empty());
+            let life = e.lifetime.unwrap();
+            assert_eq!((life.sec(), life.nsec()), (0, 0));
+            assert!(!e.frame_locked);
+        }
+        if ids == BTreeSet::from(["tcp_path"]) {
+            // a rollout's last update: only its path, coloured by outcome
+            let c = s.entities[0].lines[0].color.unwrap();
+            ends.push((rollout_of(m.log_time), (c.r, c.g, c.b)));
+            continue;
+        }
         for id in ["table", "object0", "fingers", "arm"] {
             assert!(ids.contains(id), "{id} in {ids:?}");
         }
         paths += ids.contains("tcp_path") as usize;
-        for e in entities {
-            assert_eq!(e["frame_id"], "base");
-            for k in [
-                "arrows",
-                "spheres",
-                "cylinders",
-                "triangles",
-                "texts",
-                "models",
-                "metadata",
-            ] {
-                assert!(e[k].as_array().unwrap().is_empty(), "{k}");
-            }
-            assert_eq!(e["lifetime"], serde_json::json!({"sec": 0, "nsec": 0}));
-            assert_eq!(e["frame_locked"], false);
-        }
-        let table = entities.iter().find(|e| e["id"] == "table").unwrap();
-        let c = &table["cubes"][0];
-        let top =
-            c["pose"]["position"]["z"].as_f64().unwrap() + c["size"]["z"].as_f64().unwrap() / 2.0;
+        let table = s.entities.iter().find(|e| e.id == "table").unwrap();
+        let c = &table.cubes[0];
+        let top = c.pose.unwrap().position.unwrap().z + c.size.unwrap().z / 2.0;
         assert!(top.abs() < 1e-12, "table top at {top}");
-        let object = entities.iter().find(|e| e["id"] == "object0").unwrap();
-        assert!(object["cubes"][0]["size"]["x"].as_f64().unwrap() > 0.0);
-        let fingers = entities.iter().find(|e| e["id"] == "fingers").unwrap();
-        assert_eq!(fingers["cubes"].as_array().unwrap().len(), 2);
-        for e in entities.iter().filter(|e| e["id"] == "tcp_path") {
-            assert_eq!(e["lines"][0]["type"], 0);
-            for c in ["r", "g", "b", "a"] {
-                let v = e["lines"][0]["color"][c].as_f64().unwrap();
+        let object = s.entities.iter().find(|e| e.id == "object0").unwrap();
+        assert!(object.cubes[0].size.unwrap().x > 0.0);
+        let fingers = s.entities.iter().find(|e| e.id == "fingers").unwrap();
+        assert_eq!(fingers.cubes.len(), 2);
+        // the policy's chunk (16 actions) from the pose it was planned at,
+        // from the first tick on
+        match s.entities.iter().find(|e| e.id == "plan") {
+            Some(p) => {
+                assert_eq!(p.lines[0].points.len(), 17);
+                plans += 1;
+            }
+            None => no_plan.push(m.log_time),
+        }
+        for e in s.entities.iter().filter(|e| e.id == "tcp_path") {
+            assert_eq!(e.lines[0].r#type, 0, "LINE_STRIP");
+            let c = e.lines[0].color.unwrap();
+            for v in [c.r, c.g, c.b, c.a] {
                 assert!((0.0..=1.0).contains(&v));
             }
         }
     }
-    // every 5 ticks and the end: far fewer than every update, at least one a rollout
+    // every 5 ticks: far fewer than every update, at least one a rollout
     assert!(
         paths >= 2 && paths * 3 < scenes.len(),
         "{paths} of {}",
         scenes.len()
     );
-    let last = scenes.last().unwrap();
-    assert!(last.data["entities"]
-        .as_array()
-        .unwrap()
+    assert_eq!(ends.len(), 2, "one final path per rollout");
+    // only the resets come before a plan
+    assert_eq!(no_plan, [ranges[0].0, ranges[1].0]);
+    assert_eq!(plans, tcp[0].len() + tcp[1].len() - 2);
+    for (k, (rgb, o)) in ends
         .iter()
-        .any(|e| e["id"] == "tcp_path"));
+        .map(|e| e.1)
+        .zip(r["eval"]["outcomes"].as_array().unwrap())
+        .enumerate()
+    {
+        assert_eq!(ends[k].0, k);
+        let green = rgb.1 > rgb.0;
+        assert_eq!(
+            green,
+            o["success"].as_bool().unwrap(),
+            "rollout {k}: {rgb:?}"
+        );
+    }
 }

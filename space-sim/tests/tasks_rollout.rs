@@ -8,7 +8,10 @@ use space_core::linear_arm::ConstantPolicy;
 use space_core::{ActionTarget, Vec6};
 use space_sim::robots::ArmSpec;
 use space_sim::tasks::expert::{Expert, ExpertParams};
-use space_sim::tasks::rollout::{evaluate, rollout, RolloutEnd, RolloutOptions, SuccessRate};
+use space_sim::tasks::rollout::{
+    evaluate, rollout, rollout_watched, RolloutEnd, RolloutOptions, SceneFrame, SceneTrace,
+    SuccessRate,
+};
 use space_sim::tasks::{Task, TaskEnv, TaskKind};
 
 fn command_exec(h: usize) -> Executor {
@@ -216,4 +219,33 @@ fn the_scene_trace_follows_the_rollout_without_changing_it() {
     let last = trace.frames.last().unwrap();
     let d = (last.tcp.position - last.link_poses[6].position).norm();
     assert!(d > 0.05 && d < 0.3, "{d}");
+
+    // A watcher sees the same frames as they happen, with the geometry,
+    // and changes nothing either.
+    let mut watched = Vec::new();
+    let mut geometry = None;
+    expert.reset();
+    let opts = RolloutOptions {
+        trace: true,
+        ..Default::default()
+    };
+    let mut watch = |g: &SceneTrace, f: &SceneFrame| {
+        geometry.get_or_insert_with(|| (g.table.clone(), g.object_sizes_m.clone()));
+        watched.push(f.clone());
+    };
+    let live = rollout_watched(
+        &mut env,
+        &mut exec,
+        &mut expert,
+        task.eval_layout(2, 5),
+        opts,
+        Some(&mut watch),
+    )
+    .unwrap();
+    assert_eq!(live, plain, "watching changes nothing");
+    assert_eq!(watched, trace.frames);
+    assert_eq!(
+        geometry,
+        Some((trace.table.clone(), trace.object_sizes_m.clone()))
+    );
 }

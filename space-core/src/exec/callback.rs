@@ -5,7 +5,7 @@ use super::{Core, ExecParams, Execution, ObserveOutcome};
 use crate::adapter::ActionAdapter;
 use crate::interfaces::{CommandLimits, Policy};
 use crate::range::{CONTROL_RATE_HZ, DEFAULT_CONTROL_RATE_HZ};
-use crate::{Error, Pose, Result, Vec6};
+use crate::{Action, Error, Pose, Result, Vec6};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the callback front-end. Validate with [`CallbackParams::check`].
@@ -271,6 +271,13 @@ impl CallbackExecutor {
         self.core.reset_keep_adapter();
         self.pending = None;
         self.planned = false;
+    }
+
+    /// The newest chunk the policy planned and the TCP pose it was planned
+    /// at, as [`Executor::latest_chunk`](super::Executor::latest_chunk).
+    #[must_use]
+    pub fn latest_chunk(&self) -> Option<(&[Action], &Pose)> {
+        self.core.latest_chunk()
     }
 
     /// Whether the next command needs a new chunk: call

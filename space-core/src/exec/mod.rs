@@ -337,6 +337,18 @@ impl Core {
         Ok(())
     }
 
+    /// The newest planned chunk (rotation-vector form) and the TCP pose it
+    /// was planned at; `None` before the first plan of a rollout.
+    pub(crate) fn latest_chunk(&self) -> Option<(&[Action], &Pose)> {
+        if self.filled == 0 {
+            return None;
+        }
+        let slots = self.starts.len();
+        let slot = (self.next_slot + slots - 1) % slots;
+        let h = self.horizon;
+        Some((&self.chunks[slot * h..(slot + 1) * h], &self.anchor))
+    }
+
     /// Whether the next command needs a new chunk first.
     pub(crate) fn need_plan(&self) -> bool {
         self.filled == 0 || self.params.ensemble_decay.is_some() || self.pos >= self.params.execute
@@ -562,6 +574,14 @@ impl Executor {
         self.core.reset_keep_adapter();
     }
 
+    /// The newest chunk the policy planned (its actions in rotation-vector
+    /// form, base frame) and the TCP pose (`tcp_to_base`) it was planned
+    /// at, for a viewer; `None` before the first tick of a rollout.
+    #[must_use]
+    pub fn latest_chunk(&self) -> Option<(&[Action], &Pose)> {
+        self.core.latest_chunk()
+    }
+
     /// Run one control tick: re-plan if due, pick the action, command the
     /// arm, observe the motion and (adapter mode) update the adapter.
     pub fn tick<A: Arm, P: Policy<A::Obs>>(
@@ -620,6 +640,28 @@ mod tests {
         let expect: Vec<bool> = (0..12).map(|i| i % 4 == 0).collect();
         assert_eq!(plans, expect);
         assert_eq!(pol.calls(), 3);
+    }
+
+    #[test]
+    fn the_latest_chunk_is_the_policys_newest_plan_at_its_pose() {
+        let mut arm = LinearArm::new(Mat6::identity(), Vec6::zeros());
+        let step = Vec6::new(0.001, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut pol = ConstantPolicy::new(step, 0.0, 16, ActionTarget::StateDelta);
+        let mut ex = Executor::new(Execution::Raw, ExecParams::default(), 16).unwrap();
+        assert!(ex.latest_chunk().is_none());
+        let mut planned_at = arm.pose();
+        for t in 0..6 {
+            if t % 4 == 0 {
+                planned_at = arm.pose();
+            }
+            ex.tick(&mut arm, &mut pol).unwrap();
+            let (chunk, at) = ex.latest_chunk().unwrap();
+            assert_eq!(chunk.len(), 16);
+            assert!(chunk.iter().all(|a| a.motion == step));
+            assert_eq!(*at, planned_at, "tick {t}");
+        }
+        ex.reset();
+        assert!(ex.latest_chunk().is_none());
     }
 
     #[test]

@@ -64,6 +64,7 @@ use space_core::{Arm, RangeSpec, RotationConvention, Vec6};
 
 use super::expert::{Expert, ExpertParams};
 use super::hand::HandParams;
+use super::rollout::{SceneFrame, SceneTrace};
 use super::{Embodiment, Task, TaskConfig, TaskEnv, TaskObs};
 use crate::robots::ArmSpec;
 use crate::{Error, HardwareUnit, Result};
@@ -207,7 +208,20 @@ pub fn rollout_expert_perturbed<E: Embodiment>(
     episode_id: u64,
     plan: Perturbations,
 ) -> Result<Episode> {
+    Ok(rollout_expert_scene(env, expert, episode_id, plan, false)?.0)
+}
+
+/// [`rollout_expert_perturbed`], with the scene at the reset and after
+/// every tick when `scene` (for a viewer; only reads the state).
+fn rollout_expert_scene<E: Embodiment>(
+    env: &mut TaskEnv<E>,
+    expert: &mut Expert,
+    episode_id: u64,
+    plan: Perturbations,
+    scene: bool,
+) -> Result<(Episode, Option<SceneTrace>)> {
     expert.reset();
+    let mut trace = scene.then(|| SceneTrace::start(env));
     let mut perturber = Perturber::new(plan, env.layout().seed);
     let mut perturbed: Vec<usize> = Vec::new();
     let max_ticks = (env.time_limit_s() * RECORD_TIME_FACTOR * env.control_rate_hz()).ceil() as u64;
@@ -231,6 +245,9 @@ pub fn rollout_expert_perturbed<E: Embodiment>(
         g = gt;
         env.embodiment().joint_positions(&mut q);
         let tick = env.step(&u, g)?;
+        if let Some(t) = &mut trace {
+            t.frames.push(SceneFrame::of(env));
+        }
         steps.push(Step {
             timestamp_ns: t_ns,
             tcp_to_base: obs.tcp,
@@ -297,7 +314,7 @@ pub fn rollout_expert_perturbed<E: Embodiment>(
         success: Some(env.success()),
         extra,
     };
-    Ok(Episode::new(meta, steps))
+    Ok((Episode::new(meta, steps), trace))
 }
 
 /// What a replay of a recorded episode achieved on an embodiment.
@@ -664,7 +681,7 @@ impl RecordStats {
 }
 
 /// One attempt's result: its index, the episode, its simulated time.
-type Attempt = (usize, Episode, f64);
+type Attempt = (usize, Episode, f64, Option<SceneTrace>);
 
 /// Attempts `range` with environments from `make(unit index)`, on
 /// `threads` threads.
@@ -673,6 +690,7 @@ fn run_attempts<E, F>(
     range: std::ops::Range<usize>,
     units: Option<&[HardwareUnit]>,
     make: &F,
+    scenes: bool,
     on_attempt: &(dyn Fn(bool) + Sync),
 ) -> Result<Vec<Attempt>>
 where
@@ -696,9 +714,10 @@ where
                 LayoutMode::Eval => env.reset_eval(i, seed)?,
             }
             let mut expert = Expert::new(config.task.kind, expert_for(config, seed));
-            let ep = rollout_expert_perturbed(env, &mut expert, i as u64, config.perturb)?;
+            let (ep, scene) =
+                rollout_expert_scene(env, &mut expert, i as u64, config.perturb, scenes)?;
             on_attempt(ep.meta.success == Some(true));
-            out.push((i, ep, env.elapsed_s()));
+            out.push((i, ep, env.elapsed_s(), scene));
         }
         Ok(out)
     };
@@ -756,8 +775,9 @@ fn record_with<E, F>(
     config: &RecordConfig,
     units: Option<&[HardwareUnit]>,
     make: F,
+    scenes: bool,
     on_attempt: &(dyn Fn(bool) + Sync),
-) -> Result<(Vec<Episode>, RecordStats)>
+) -> Result<Recorded>
 where
     E: Embodiment,
     F: Fn(Option<&HardwareUnit>) -> Result<TaskEnv<E>> + Sync,
@@ -765,14 +785,15 @@ where
     let t0 = std::time::Instant::now();
     let mut stats = RecordStats::default();
     let mut kept = Vec::new();
+    let mut kept_scenes = Vec::new();
     let limit = 3 * config.episodes + 10;
     let mut next = 0;
     while kept.len() < config.episodes && next < limit {
         let need = config.episodes - kept.len();
         let count = need.min(limit - next);
-        let attempts = run_attempts(config, next..next + count, units, &make, on_attempt)?;
+        let attempts = run_attempts(config, next..next + count, units, &make, scenes, on_attempt)?;
         next += count;
-        for (_, ep, sim) in attempts {
+        for (_, ep, sim, scene) in attempts {
             stats.attempted += 1;
             stats.sim_time_s += sim;
             let ok = ep.meta.success == Some(true);
@@ -789,6 +810,7 @@ where
             }
             if (ok || config.keep_failures) && kept.len() < config.episodes {
                 kept.push(ep);
+                kept_scenes.extend(scene);
             }
         }
     }
@@ -798,7 +820,7 @@ where
     stats.kept = kept.len();
     stats.steps = kept.iter().map(Episode::len).sum();
     stats.wall_time_s = t0.elapsed().as_secs_f64();
-    Ok((kept, stats))
+    Ok((kept, kept_scenes, stats))
 }
 
 /// Records `config.episodes` expert demonstrations (see the module docs).
@@ -817,6 +839,28 @@ pub fn record_observed(
     config: &RecordConfig,
     on_attempt: &(dyn Fn(bool) + Sync),
 ) -> Result<(Vec<Episode>, RecordStats)> {
+    let (episodes, _, stats) = record_inner(config, false, on_attempt)?;
+    Ok((episodes, stats))
+}
+
+/// [`record_observed`], also returning each kept episode's scene at the
+/// reset and after every tick (in episode order), for a viewer. The
+/// episodes are the same as without.
+pub fn record_scenes(
+    config: &RecordConfig,
+    on_attempt: &(dyn Fn(bool) + Sync),
+) -> Result<Recorded> {
+    record_inner(config, true, on_attempt)
+}
+
+/// The kept episodes, their scenes (empty unless asked for) and the stats.
+pub type Recorded = (Vec<Episode>, Vec<SceneTrace>, RecordStats);
+
+fn record_inner(
+    config: &RecordConfig,
+    scenes: bool,
+    on_attempt: &(dyn Fn(bool) + Sync),
+) -> Result<Recorded> {
     config.check()?;
     let task = Task::new(config.task.clone())?;
     match config.source {
@@ -825,6 +869,7 @@ pub fn record_observed(
             &task,
             HardwareUnit::fr3_unit_1(),
             TaskEnv::fr3,
+            scenes,
             on_attempt,
         ),
         Source::Ur5 => record_arm(
@@ -832,12 +877,14 @@ pub fn record_observed(
             &task,
             HardwareUnit::ur5_unit_1(),
             TaskEnv::ur5,
+            scenes,
             on_attempt,
         ),
         Source::HandHeld => record_with(
             config,
             None,
             |_| TaskEnv::hand(task.clone(), config.hand),
+            scenes,
             on_attempt,
         ),
     }
@@ -851,8 +898,9 @@ fn record_arm<E, M>(
     task: &Task,
     unit1: HardwareUnit,
     make: M,
+    scenes: bool,
     on_attempt: &(dyn Fn(bool) + Sync),
-) -> Result<(Vec<Episode>, RecordStats)>
+) -> Result<Recorded>
 where
     E: Embodiment,
     M: Fn(Task, &ArmSpec) -> Result<TaskEnv<E>> + Sync,
@@ -869,6 +917,7 @@ where
             };
             make(task.clone(), &spec)
         },
+        scenes,
         on_attempt,
     )
 }
@@ -883,67 +932,5 @@ pub fn record_to_file(config: &RecordConfig, path: impl AsRef<Path>) -> Result<R
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use std::str::FromStr;
-
-    #[test]
-    fn layout_names_round_trip() {
-        for (m, name) in LayoutMode::ALL.into_iter().zip(LayoutMode::NAMES) {
-            assert_eq!(m.to_string(), *name);
-            assert_eq!(LayoutMode::from_str(name).unwrap(), m);
-            assert_eq!(serde_json::to_value(m).unwrap(), *name);
-        }
-        assert!(LayoutMode::from_str("sideways").is_err());
-    }
-
-    #[test]
-    fn sizes_have_ranges_checked_before_any_work() {
-        RecordConfig::default().check().unwrap();
-        let name_of = |c: RecordConfig| match c.check() {
-            Err(Error::Core(space_core::Error::OutOfRange { name, .. })) => name,
-            other => panic!("{other:?}"),
-        };
-        for n in [0, 10_001, 100_000_000, usize::MAX] {
-            let c = RecordConfig {
-                episodes: n,
-                ..Default::default()
-            };
-            assert_eq!(name_of(c.clone()), "episodes");
-            // record() refuses it without reserving anything.
-            assert!(record(&c).is_err());
-        }
-        for t in [0, 257, usize::MAX] {
-            let c = RecordConfig {
-                threads: t,
-                ..Default::default()
-            };
-            assert_eq!(name_of(c), "threads");
-        }
-        for units in [0, 1001, usize::MAX] {
-            let c = RecordConfig {
-                fleet: Some(Fleet {
-                    units,
-                    ..Default::default()
-                }),
-                ..Default::default()
-            };
-            assert_eq!(name_of(c), "fleet.units");
-        }
-        for spread in [-0.1, 1.5, f64::NAN] {
-            let c = RecordConfig {
-                fleet: Some(Fleet {
-                    spread,
-                    ..Default::default()
-                }),
-                ..Default::default()
-            };
-            assert_eq!(name_of(c), "fleet.spread");
-        }
-        let c = RecordConfig {
-            arm: ArmSpec::default().with_rate_hz(1e5),
-            ..Default::default()
-        };
-        assert_eq!(name_of(c), "control_rate_hz");
-    }
-}
+#[path = "record_tests.rs"]
+mod tests;

@@ -116,6 +116,13 @@ pub struct SceneFrame {
     pub objects: Vec<Pose>,
     /// The pose of every fixture's centre.
     pub fixtures: Vec<Pose>,
+    /// The policy's newest chunk as a path, base frame, m: the TCP position
+    /// it was planned at, then that plus the running sum of each action's
+    /// linear part (for a Δp policy the motion it predicts; for a command
+    /// policy the motion it commands, which a lagging arm achieves only in
+    /// part). Empty before the first plan, and for a recording's expert.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plan: Vec<Vector3<f64>>,
 }
 
 impl SceneFrame {
@@ -136,7 +143,23 @@ impl SceneFrame {
             fixtures: (0..scene.num_fixtures())
                 .map(|i| scene.fixture_pose(i).unwrap_or_else(Pose::identity))
                 .collect(),
+            plan: Vec::new(),
         }
+    }
+
+    /// [`SceneFrame::of`] with `exec`'s newest chunk as its [`plan`](Self::plan).
+    pub fn with_plan<E: Embodiment>(env: &TaskEnv<E>, exec: &Executor) -> Self {
+        let mut frame = Self::of(env);
+        if let Some((chunk, at)) = exec.latest_chunk() {
+            let mut p = at.position;
+            frame.plan.reserve(chunk.len() + 1);
+            frame.plan.push(p);
+            for a in chunk {
+                p += a.motion.fixed_rows::<3>(0);
+                frame.plan.push(p);
+            }
+        }
+        frame
     }
 }
 
@@ -191,6 +214,30 @@ where
     E: Embodiment,
     P: Policy<TaskObs>,
 {
+    rollout_watched(env, exec, policy, layout, options, None)
+}
+
+/// Something that sees a rollout's scene while it runs (a live viewer):
+/// [`rollout_watched`] calls it with the scene's geometry (a
+/// [`SceneTrace`] holding only the first frame) at the reset and after
+/// every tick.
+pub type SceneWatcher<'a> = &'a mut dyn FnMut(&SceneTrace, &SceneFrame);
+
+/// [`rollout`], showing the scene to `watch` at the reset and after every
+/// tick. Watching only reads the state: the outcome is the same with a
+/// watcher or without.
+pub fn rollout_watched<E, P>(
+    env: &mut TaskEnv<E>,
+    exec: &mut Executor,
+    policy: &mut P,
+    layout: Layout,
+    options: RolloutOptions,
+    mut watch: Option<SceneWatcher<'_>>,
+) -> Result<RolloutOutcome>
+where
+    E: Embodiment,
+    P: Policy<TaskObs>,
+{
     let index = layout.eval_index;
     let seed = layout.seed;
     env.reset(layout)?;
@@ -208,6 +255,10 @@ where
     let mut stale_ticks = 0;
     let mut gripper_closed = false;
     let mut scene_trace = options.scene.then(|| SceneTrace::start(env));
+    let geometry = watch.is_some().then(|| SceneTrace::start(env));
+    if let (Some(w), Some(g)) = (watch.as_mut(), &geometry) {
+        w(g, &g.frames[0]);
+    }
     while !env.done() {
         match exec.tick(env, policy) {
             Ok(report) => {
@@ -229,8 +280,14 @@ where
                     let (t, b) = (o.tcp.position, o.object.position);
                     path_trace.push([t.x, t.y, t.z, b.x, b.y, b.z]);
                 }
-                if let Some(s) = &mut scene_trace {
-                    s.frames.push(SceneFrame::of(env));
+                if scene_trace.is_some() || watch.is_some() {
+                    let frame = SceneFrame::with_plan(env, exec);
+                    if let (Some(w), Some(g)) = (watch.as_mut(), &geometry) {
+                        w(g, &frame);
+                    }
+                    if let Some(s) = &mut scene_trace {
+                        s.frames.push(frame);
+                    }
                 }
                 if let Some(a) = exec.adapter() {
                     if !(a.w().iter().all(|v| v.is_finite()) && a.b().iter().all(|v| v.is_finite()))
