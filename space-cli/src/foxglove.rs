@@ -488,6 +488,125 @@ pub fn demos_mcap(
     Ok(bytes)
 }
 
+/// One episode (a rollout or a demonstration) of a view file.
+struct ViewEpisode {
+    /// The rollout index or episode id its start note names.
+    key: u64,
+    start_ns: u64,
+    end_ns: u64,
+    /// Topic, log time and payload of each message, in file order.
+    msgs: Vec<(String, u64, Vec<u8>)>,
+}
+
+/// The id a start note names: the number after the first word
+/// (`rollout 3: …`, `demo 17: …`).
+fn note_key(message: &str) -> Option<u64> {
+    let (head, _) = message.split_once(':')?;
+    head.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn view_episodes(bytes: &[u8]) -> Result<Vec<ViewEpisode>> {
+    use foxglove::Decode;
+    let mut out: Vec<ViewEpisode> = Vec::new();
+    let mut open = false;
+    for m in mcap::MessageStream::new(bytes).context("not an MCAP file")? {
+        let m = m.context("a damaged MCAP message")?;
+        let topic = m.channel.topic.clone();
+        if topic == NOTES_TOPIC {
+            let note =
+                Log::decode(&m.data[..]).context("an annotation that is not a foxglove.Log")?;
+            if !open {
+                let key = note_key(&note.message)
+                    .with_context(|| format!("a start note without an id: {:?}", note.message))?;
+                out.push(ViewEpisode {
+                    key,
+                    start_ns: m.log_time,
+                    end_ns: m.log_time,
+                    msgs: Vec::new(),
+                });
+            }
+            open = !open;
+        }
+        let ep = out
+            .last_mut()
+            .context("a message before the first episode's start note")?;
+        ep.end_ns = ep.end_ns.max(m.log_time);
+        ep.msgs.push((topic, m.log_time, m.data.into_owned()));
+    }
+    Ok(out)
+}
+
+/// Join views written by this module (the `demos.mcap` of `space record`
+/// shards, the `rollouts.mcap` of `space eval` shards) into one: every
+/// episode in the order of its id (the rollout index or episode id its
+/// start note names), on one timeline as one run lays them out (the first
+/// at 0, each [`ROLLOUT_GAP_NS`] after the previous one's last message),
+/// the timestamps inside the messages moved with them. For a record, the
+/// episode order and the gaps are the merged dataset's, so the two files
+/// open together again. Fails on an id that appears twice.
+pub fn join_views(files: &[Vec<u8>]) -> Result<Vec<u8>> {
+    use foxglove::Decode;
+    let mut episodes = Vec::new();
+    for f in files {
+        episodes.extend(view_episodes(f)?);
+    }
+    episodes.sort_by_key(|e| e.key);
+    if let Some(w) = episodes.windows(2).find(|w| w[0].key == w[1].key) {
+        anyhow::bail!(
+            "episode {} is in two views: a shard was given twice, or the shards come from different runs",
+            w[0].key
+        );
+    }
+    let ctx = Context::new();
+    let writer = ctx
+        .mcap_writer()
+        .create(Cursor::new(Vec::new()))
+        .context("cannot start the MCAP writer")?;
+    let s = Streamer::new(&ctx, 0);
+    let mut next_ns = 0u64;
+    for e in &episodes {
+        // new = old - start + next, without going below zero on the way
+        let shift = |ns: u64| ns - e.start_ns + next_ns;
+        let shift_stamp = |t: &mut Option<Timestamp>| {
+            if let Some(ts) = t {
+                *ts = stamp(shift(ts.total_nanos()));
+            }
+        };
+        for (topic, ns, data) in &e.msgs {
+            let at = shift(*ns);
+            match topic.as_str() {
+                TF_TOPIC => {
+                    let mut m = FrameTransform::decode(&data[..]).context("a bad /tf message")?;
+                    shift_stamp(&mut m.timestamp);
+                    s.tf.log_with_time(&m, at);
+                }
+                SCENE_TOPIC => {
+                    let mut m = SceneUpdate::decode(&data[..]).context("a bad /scene message")?;
+                    for x in &mut m.entities {
+                        shift_stamp(&mut x.timestamp);
+                    }
+                    for x in &mut m.deletions {
+                        shift_stamp(&mut x.timestamp);
+                    }
+                    s.scene.log_with_time(&m, at);
+                }
+                NOTES_TOPIC => {
+                    let mut m = Log::decode(&data[..]).context("a bad /annotations message")?;
+                    shift_stamp(&mut m.timestamp);
+                    s.notes.log_with_time(&m, at);
+                }
+                t => anyhow::bail!("topic {t} is not one this module writes"),
+            }
+        }
+        next_ns = shift(e.end_ns) + ROLLOUT_GAP_NS;
+    }
+    let bytes = writer
+        .close()
+        .context("cannot finish the MCAP file")?
+        .into_inner();
+    Ok(bytes)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

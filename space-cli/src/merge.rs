@@ -155,11 +155,15 @@ fn merge_record(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
     }
     let file = args.out.dir()?.join("episodes.mcap");
     space_core::dataset::write_episodes(&file, &all)?;
-    let summary = serde_json::json!({
+    let view = join_views(args, crate::foxglove::DEMOS_MCAP)?;
+    let mut summary = serde_json::json!({
         "merged_from": args.inputs,
         "episodes": all.len(),
         "steps": all.iter().map(|e| e.len()).sum::<usize>(),
     });
+    if let Some(v) = view {
+        summary["view"] = serde_json::json!(v);
+    }
     let text = serde_json::to_string_pretty(&summary)?;
     space_core::util::write_atomic(&args.out.dir()?.join("results.json"), text.as_bytes())?;
     if args.json {
@@ -185,10 +189,41 @@ fn merge_eval(args: &MergeArgs, kinds: &[Kind]) -> Result<()> {
         summary: EvalSummary::of(&merged),
         eval: merged,
         plots,
-        // each shard's rollouts.mcap stays in its folder
-        recordings: vec![],
+        recordings: join_views(args, crate::foxglove::ROLLOUTS_MCAP)?
+            .map(|_| crate::foxglove::ROLLOUTS_MCAP.to_string())
+            .into_iter()
+            .collect(),
     };
     crate::eval::write_results(args.out.dir()?, &results, args.json)
+}
+
+/// Join the shards' Foxglove files called `name` into one in the output
+/// folder ([`crate::foxglove::join_views`]); `None` when no shard has one.
+/// A shard without one, while others have it, is refused.
+fn join_views(args: &MergeArgs, name: &str) -> Result<Option<PathBuf>> {
+    let have: Vec<bool> = args.inputs.iter().map(|d| d.join(name).exists()).collect();
+    if !have.iter().any(|&h| h) {
+        return Ok(None);
+    }
+    if let Some(i) = have.iter().position(|&h| !h) {
+        anyhow::bail!(
+            "{} has no {name} while other shards have one: run every shard with the same flags",
+            args.inputs[i].display()
+        );
+    }
+    let files = args
+        .inputs
+        .iter()
+        .map(|d| {
+            let p = d.join(name);
+            std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let joined = crate::foxglove::join_views(&files)?;
+    let out = args.out.dir()?.join(name);
+    space_core::util::write_atomic(&out, &joined)
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    Ok(Some(out))
 }
 
 /// Merge `space reproduce` shards: their experiments and plots.

@@ -44,17 +44,13 @@ fn log_times(path: &Path, topic: &str) -> Vec<u64> {
         .collect()
 }
 
-#[test]
-fn record_writes_a_foxglove_view_of_its_demos_on_the_datasets_timeline() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("rec");
-    record(&out, &[]);
+/// The view in `out` holds every episode of the dataset beside it, each
+/// TCP transform at the log time of the step with the same pose, and a
+/// start and an end note per demo.
+fn check_view(out: &Path, n: usize) {
     let view = out.join("demos.mcap");
-    let r = json(&out.join("results.json"));
-    assert_eq!(r["view"].as_str().unwrap(), view.to_str().unwrap());
-
     let episodes = read_episodes(out.join("episodes.mcap")).unwrap();
-    assert_eq!(episodes.len(), 3);
+    assert_eq!(episodes.len(), n);
     let bytes = std::fs::read(&view).unwrap();
     let (mut tcp, mut notes) = (Vec::new(), Vec::new());
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -102,9 +98,59 @@ fn record_writes_a_foxglove_view_of_its_demos_on_the_datasets_timeline() {
         })
         .collect();
     assert_eq!(notes, want);
+}
+
+#[test]
+fn record_writes_a_foxglove_view_of_its_demos_on_the_datasets_timeline() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec");
+    record(&out, &[]);
+    let view = out.join("demos.mcap");
+    let r = json(&out.join("results.json"));
+    assert_eq!(r["view"].as_str().unwrap(), view.to_str().unwrap());
+
+    check_view(&out, 3);
 
     let quiet = dir.path().join("quiet");
     record(&quiet, &["--no-view"]);
     assert!(!quiet.join("demos.mcap").exists());
     assert!(json(&quiet.join("results.json")).get("view").is_none());
+}
+
+/// A record fanned out in two shards and merged has one view, on the
+/// merged dataset's timeline, its demos in episode order.
+#[test]
+fn merged_record_shards_have_one_view_on_the_merged_timeline() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mut shards = Vec::new();
+    for i in 0..2 {
+        let out = d.join(format!("s{i}"));
+        ok(space()
+            .args([
+                "record",
+                "--task",
+                "pnp-box",
+                "--episodes",
+                "4",
+                "--seed",
+                "7",
+            ])
+            .args(["--threads", "1", "--shard", &format!("{i}/2"), "--out"])
+            .arg(&out)
+            .output()
+            .unwrap());
+        shards.push(out);
+    }
+    let merged = d.join("merged");
+    ok(space()
+        .arg("merge")
+        .args(&shards)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap());
+    let r = json(&merged.join("results.json"));
+    assert!(r["view"].as_str().unwrap().ends_with("demos.mcap"));
+    check_view(&merged, 4);
 }

@@ -304,3 +304,52 @@ fn eval_record_writes_an_mcap_foxglove_shows_and_no_record_writes_none() {
         );
     }
 }
+
+/// An evaluation fanned out in two shards, each recording its rollouts
+/// below N, merges into one rollouts.mcap: every rollout in index order,
+/// one after another on one timeline.
+#[test]
+fn merged_eval_shards_join_their_recordings_in_rollout_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    train_tiny(&d.join("train"), &[]);
+    let model = d.join("train/model");
+    let mut shards = Vec::new();
+    for i in 0..2 {
+        let out = d.join(format!("s{i}"));
+        let shard = format!("{i}/2");
+        eval(
+            &model,
+            &out,
+            &["--rollouts", "4", "--record", "4", "--shard", &shard],
+        );
+        shards.push(out);
+    }
+    let merged = d.join("merged");
+    ok(space()
+        .arg("merge")
+        .args(&shards)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap());
+    let r = json(&merged.join("results.json"));
+    assert_eq!(r["recordings"], serde_json::json!(["rollouts.mcap"]));
+    let msgs = read_mcap(&merged.join("rollouts.mcap"));
+    let notes: Vec<(u64, String)> = msgs
+        .iter()
+        .filter_map(|m| match &m.data {
+            Data::Note(l) => Some((m.log_time, l.message.clone())),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(notes.len(), 8);
+    for (k, p) in notes.chunks(2).enumerate() {
+        assert!(p[0].1.starts_with(&format!("rollout {k}: layout")), "{p:?}");
+        assert!(p[1].1.starts_with(&format!("rollout {k}: ")), "{p:?}");
+    }
+    assert!(notes.windows(2).all(|w| w[0].0 < w[1].0), "one timeline");
+    assert_eq!(notes[0].0, 0);
+    let times: Vec<u64> = msgs.iter().map(|m| m.log_time).collect();
+    assert!(times.windows(2).all(|w| w[0] <= w[1]));
+}
