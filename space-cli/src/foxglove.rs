@@ -414,39 +414,50 @@ impl Streamer {
     }
 }
 
-/// The MCAP bytes of the rollouts of `outcome` that carry a scene trace,
-/// in rollout order, the first starting at log time 0 (see the
-/// [module docs](self)).
-pub fn rollouts_mcap(outcome: &EvalOutcome) -> Result<Vec<u8>> {
+/// An MCAP file in memory holding what `fill` streams (its first episode
+/// at log time 0).
+fn mcap_bytes(fill: impl FnOnce(&mut Streamer) -> Result<()>) -> Result<Vec<u8>> {
     let ctx = Context::new();
     let writer = ctx
         .mcap_writer()
         .create(Cursor::new(Vec::new()))
         .context("cannot start the MCAP writer")?;
-    let mut streamer = Streamer::new(&ctx, 0);
-    for (&index, o) in outcome.indices.iter().zip(&outcome.outcomes) {
-        let Some(trace) = &o.scene_trace else {
-            continue;
-        };
-        streamer.begin(index, o.layout, o.seed);
-        for f in &trace.frames {
-            streamer.frame(trace, f);
-        }
-        streamer.end(o);
-    }
-    let bytes = writer
+    fill(&mut Streamer::new(&ctx, 0))?;
+    Ok(writer
         .close()
         .context("cannot finish the MCAP file")?
-        .into_inner();
-    Ok(bytes)
+        .into_inner())
 }
 
-/// Write [`rollouts_mcap`] of `outcome` to `path` atomically (a temporary
-/// file renamed over it).
-pub fn write_rollouts(path: &Path, outcome: &EvalOutcome) -> Result<()> {
-    let bytes = rollouts_mcap(outcome)?;
-    space_core::util::write_atomic(path, &bytes)
+/// Write a view's `bytes` to `path` atomically (a temporary file renamed
+/// over it).
+pub fn write_view(path: &Path, bytes: &[u8]) -> Result<()> {
+    space_core::util::write_atomic(path, bytes)
         .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The MCAP bytes of the rollouts of `outcome` that carry a scene trace,
+/// in rollout order, the first starting at log time 0 (see the
+/// [module docs](self)).
+pub fn rollouts_mcap(outcome: &EvalOutcome) -> Result<Vec<u8>> {
+    mcap_bytes(|streamer| {
+        for (&index, o) in outcome.indices.iter().zip(&outcome.outcomes) {
+            let Some(trace) = &o.scene_trace else {
+                continue;
+            };
+            streamer.begin(index, o.layout, o.seed);
+            for f in &trace.frames {
+                streamer.frame(trace, f);
+            }
+            streamer.end(o);
+        }
+        Ok(())
+    })
+}
+
+/// Write [`rollouts_mcap`] of `outcome` to `path` ([`write_view`]).
+pub fn write_rollouts(path: &Path, outcome: &EvalOutcome) -> Result<()> {
+    write_view(path, &rollouts_mcap(outcome)?)
 }
 
 /// The file name of `space record`'s view of its demonstrations.
@@ -461,31 +472,23 @@ pub fn demos_mcap(
     episodes: &[space_core::dataset::Episode],
     scenes: &[SceneTrace],
 ) -> Result<Vec<u8>> {
-    let ctx = Context::new();
-    let writer = ctx
-        .mcap_writer()
-        .create(Cursor::new(Vec::new()))
-        .context("cannot start the MCAP writer")?;
-    let mut streamer = Streamer::new(&ctx, 0);
-    for (e, trace) in episodes.iter().zip(scenes) {
-        let m = &e.meta;
-        streamer.begin_with(format!("demo {}: seed {}", m.episode_id, m.seed));
-        for (f, step) in trace.frames.iter().zip(&e.steps) {
-            streamer.frame_at(trace, f, step.timestamp_ns);
+    mcap_bytes(|streamer| {
+        for (e, trace) in episodes.iter().zip(scenes) {
+            let m = &e.meta;
+            streamer.begin_with(format!("demo {}: seed {}", m.episode_id, m.seed));
+            for (f, step) in trace.frames.iter().zip(&e.steps) {
+                streamer.frame_at(trace, f, step.timestamp_ns);
+            }
+            let ok = m.success == Some(true);
+            let (level, end) = if ok {
+                (log::Level::Info, "success")
+            } else {
+                (log::Level::Warning, "failure (kept with --keep-failures)")
+            };
+            streamer.end_with(ok, level, format!("demo {}: {end}", m.episode_id));
         }
-        let ok = m.success == Some(true);
-        let (level, end) = if ok {
-            (log::Level::Info, "success")
-        } else {
-            (log::Level::Warning, "failure (kept with --keep-failures)")
-        };
-        streamer.end_with(ok, level, format!("demo {}: {end}", m.episode_id));
-    }
-    let bytes = writer
-        .close()
-        .context("cannot finish the MCAP file")?
-        .into_inner();
-    Ok(bytes)
+        Ok(())
+    })
 }
 
 /// One episode (a rollout or a demonstration) of a view file.
@@ -557,54 +560,48 @@ pub fn join_views(files: &[Vec<u8>]) -> Result<Vec<u8>> {
             w[0].key
         );
     }
-    let ctx = Context::new();
-    let writer = ctx
-        .mcap_writer()
-        .create(Cursor::new(Vec::new()))
-        .context("cannot start the MCAP writer")?;
-    let s = Streamer::new(&ctx, 0);
-    let mut next_ns = 0u64;
-    for e in &episodes {
-        // new = old - start + next, without going below zero on the way
-        let shift = |ns: u64| ns - e.start_ns + next_ns;
-        let shift_stamp = |t: &mut Option<Timestamp>| {
-            if let Some(ts) = t {
-                *ts = stamp(shift(ts.total_nanos()));
-            }
-        };
-        for (topic, ns, data) in &e.msgs {
-            let at = shift(*ns);
-            match topic.as_str() {
-                TF_TOPIC => {
-                    let mut m = FrameTransform::decode(&data[..]).context("a bad /tf message")?;
-                    shift_stamp(&mut m.timestamp);
-                    s.tf.log_with_time(&m, at);
+    mcap_bytes(|s| {
+        let mut next_ns = 0u64;
+        for e in &episodes {
+            // every message of an episode is at or after its start note
+            let shift = |ns: u64| ns - e.start_ns + next_ns;
+            let shift_stamp = |t: &mut Option<Timestamp>| {
+                if let Some(ts) = t {
+                    *ts = stamp(shift(ts.total_nanos()));
                 }
-                SCENE_TOPIC => {
-                    let mut m = SceneUpdate::decode(&data[..]).context("a bad /scene message")?;
-                    for x in &mut m.entities {
-                        shift_stamp(&mut x.timestamp);
+            };
+            for (topic, ns, data) in &e.msgs {
+                let at = shift(*ns);
+                match topic.as_str() {
+                    TF_TOPIC => {
+                        let mut m =
+                            FrameTransform::decode(&data[..]).context("a bad /tf message")?;
+                        shift_stamp(&mut m.timestamp);
+                        s.tf.log_with_time(&m, at);
                     }
-                    for x in &mut m.deletions {
-                        shift_stamp(&mut x.timestamp);
+                    SCENE_TOPIC => {
+                        let mut m =
+                            SceneUpdate::decode(&data[..]).context("a bad /scene message")?;
+                        for x in &mut m.entities {
+                            shift_stamp(&mut x.timestamp);
+                        }
+                        for x in &mut m.deletions {
+                            shift_stamp(&mut x.timestamp);
+                        }
+                        s.scene.log_with_time(&m, at);
                     }
-                    s.scene.log_with_time(&m, at);
+                    NOTES_TOPIC => {
+                        let mut m = Log::decode(&data[..]).context("a bad /annotations message")?;
+                        shift_stamp(&mut m.timestamp);
+                        s.notes.log_with_time(&m, at);
+                    }
+                    t => anyhow::bail!("topic {t} is not one this module writes"),
                 }
-                NOTES_TOPIC => {
-                    let mut m = Log::decode(&data[..]).context("a bad /annotations message")?;
-                    shift_stamp(&mut m.timestamp);
-                    s.notes.log_with_time(&m, at);
-                }
-                t => anyhow::bail!("topic {t} is not one this module writes"),
             }
+            next_ns = shift(e.end_ns) + ROLLOUT_GAP_NS;
         }
-        next_ns = shift(e.end_ns) + ROLLOUT_GAP_NS;
-    }
-    let bytes = writer
-        .close()
-        .context("cannot finish the MCAP file")?
-        .into_inner();
-    Ok(bytes)
+        Ok(())
+    })
 }
 
 #[cfg(test)]

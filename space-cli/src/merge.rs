@@ -219,10 +219,8 @@ fn join_views(args: &MergeArgs, name: &str) -> Result<Option<PathBuf>> {
             std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))
         })
         .collect::<Result<Vec<_>>>()?;
-    let joined = crate::foxglove::join_views(&files)?;
     let out = args.out.dir()?.join(name);
-    space_core::util::write_atomic(&out, &joined)
-        .with_context(|| format!("cannot write {}", out.display()))?;
+    crate::foxglove::write_view(&out, &crate::foxglove::join_views(&files)?)?;
     Ok(Some(out))
 }
 

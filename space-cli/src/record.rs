@@ -8,7 +8,7 @@ use crate::output::write_results;
 use crate::rundir::OutArgs;
 use crate::sim::{Robot, RobotArgs, RobotFlag, ARM_FLAGS};
 use crate::usage;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 use space_core::dataset::{ChunkCompression, DatasetWriter, Episode, WriterOptions};
@@ -323,9 +323,7 @@ fn write_outputs(
         None
     } else {
         let path = args.out.dir()?.join(crate::foxglove::DEMOS_MCAP);
-        let bytes = crate::foxglove::demos_mcap(episodes, scenes)?;
-        space_core::util::write_atomic(&path, &bytes)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        crate::foxglove::write_view(&path, &crate::foxglove::demos_mcap(episodes, scenes)?)?;
         Some(path)
     };
     let results = RecordResults {

@@ -8,7 +8,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{json, ok, space};
+use common::{json, merge, ok, space};
 use foxglove::schemas::{FrameTransform, Log};
 use foxglove::Decode;
 use space_core::dataset::read_episodes;
@@ -143,13 +143,7 @@ fn merged_record_shards_have_one_view_on_the_merged_timeline() {
         shards.push(out);
     }
     let merged = d.join("merged");
-    ok(space()
-        .arg("merge")
-        .args(&shards)
-        .arg("--out")
-        .arg(&merged)
-        .output()
-        .unwrap());
+    merge(&shards, &merged);
     let r = json(&merged.join("results.json"));
     assert!(r["view"].as_str().unwrap().ends_with("demos.mcap"));
     check_view(&merged, 4);

@@ -140,10 +140,13 @@ fn eval_live_streams_the_rollouts_to_a_foxglove_websocket_client() {
         let log_time = u64::from_le_bytes(b[5..13].try_into().unwrap());
         assert!(log_time >= last_log_time, "log times never go back");
         last_log_time = log_time;
-        // the wall clock (at 40 × speed, within the run's first minute)
+        // the wall clock at the start, then simulated time at 40 × the
+        // wall clock's pace (1 s of slack for the first subscription)
+        let now = now_ns();
         assert!(
-            log_time + 5_000_000_000 > subscribed_ns && log_time < now_ns() + 3_000_000_000_000,
-            "{log_time} vs {subscribed_ns}"
+            log_time + 1_000_000_000 > subscribed_ns
+                && log_time < now + 40 * (now - subscribed_ns) + 1_000_000_000,
+            "{log_time} vs subscribed at {subscribed_ns}, now {now}"
         );
         let payload = &b[13..];
         match sub {

@@ -10,7 +10,7 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use common::{json, ok, space, train_tiny};
+use common::{json, merge, ok, space, train_tiny};
 use foxglove::schemas::{FrameTransform, Log, SceneUpdate, Timestamp};
 use foxglove::Decode;
 use serde_json::Value;
@@ -326,13 +326,7 @@ fn merged_eval_shards_join_their_recordings_in_rollout_order() {
         shards.push(out);
     }
     let merged = d.join("merged");
-    ok(space()
-        .arg("merge")
-        .args(&shards)
-        .arg("--out")
-        .arg(&merged)
-        .output()
-        .unwrap());
+    merge(&shards, &merged);
     let r = json(&merged.join("results.json"));
     assert_eq!(r["recordings"], serde_json::json!(["rollouts.mcap"]));
     let msgs = read_mcap(&merged.join("rollouts.mcap"));

@@ -30,6 +30,17 @@ pub(crate) fn train_tiny(out: &Path, extra: &[&str]) {
         .unwrap());
 }
 
+/// `space merge` of the shard folders `shards` into `out`, checked to succeed.
+pub(crate) fn merge(shards: &[std::path::PathBuf], out: &Path) {
+    ok(space()
+        .arg("merge")
+        .args(shards)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap());
+}
+
 /// The `space` binary (`.output()` captures stdout and stderr).
 pub(crate) fn space() -> Command {
     Command::new(env!("CARGO_BIN_EXE_space"))
