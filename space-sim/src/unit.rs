@@ -78,10 +78,10 @@ pub struct RunVariation {
     /// period). Default 0.002 (a policy loop on a workstation at 15 Hz).
     pub tick_jitter: f64,
     /// Standard deviation of the log of a per-run factor on every joint's
-    /// friction (dimensionless; temperature and lubrication). Default 0.25,
-    /// the one value calibrated on a replay: it puts the FR3 unit-1 → unit-1
-    /// command replay at the paper's 6.3 mm (space-sim README, "Physics
-    /// calibration").
+    /// friction (dimensionless; temperature and lubrication). Default 0.2,
+    /// the one run-to-run value calibrated on a replay: it puts the FR3
+    /// unit-1 → unit-1 command replay of 72 task demos at the paper's
+    /// 6.3 mm (6.0 mm pooled; space-sim README, "Physics calibration").
     pub friction_log_sd: f64,
     /// Standard deviation of the per-joint perturbation of the start of the
     /// joint-space move to the start pose, rad: on a redundant arm the move
@@ -97,7 +97,7 @@ impl Default for RunVariation {
     fn default() -> Self {
         Self {
             tick_jitter: 0.002,
-            friction_log_sd: 0.25,
+            friction_log_sd: 0.2,
             start_posture_sd: 0.05,
             contact_friction_log_sd: 0.1,
         }
@@ -223,11 +223,11 @@ impl std::str::FromStr for UnitPreset {
 
 /// The documented unit-to-unit spread ([`HardwareUnit::sample`]): unit 2
 /// and the default fleet are drawn with it. Calibrated on the paper's FR3
-/// unit-1 → unit-2 command replay (32.6 mm; 25.6 mm simulated, seed 0, space-sim
-/// README "Physics calibration"): friction σ_log 0.6, feedback gains ±10 %
-/// and link masses ±2 % at 1σ, joint offsets 6 mrad at 1σ, up to 6 ms
-/// latency.
-pub const FLEET_SPREAD: f64 = 0.6;
+/// unit-1 → unit-2 command replay (32.6 mm; 32.3 mm simulated, 72 task
+/// demos pooled, space-sim README "Physics calibration"): friction σ_log
+/// 0.7, feedback gains ±11.7 % and link masses ±2.3 % at 1σ, joint offsets
+/// 7 mrad at 1σ, up to 7 ms latency.
+pub const FLEET_SPREAD: f64 = 0.7;
 
 /// The seed unit 2 is drawn with (fixed before any measurement).
 pub const UNIT_2_SEED: u64 = 2;

@@ -8,8 +8,9 @@
 //! operator's hand leads the way to each phase's target at the operator's
 //! speed, and each tick the command is the hand's pose relative to the arm's
 //! measured pose (the lead; at most [`ExpertParams::max_lead`]), with a slow
-//! integral term near each target (a person leans on the stick when the load
-//! sags the arm or friction holds it back). On a compliant robot the arm
+//! integral term near each target once the arm has stopped short of it (a
+//! person leans on the stick when the load sags the arm or friction holds it
+//! back, not while the arm is still on its way). On a compliant robot the arm
 //! achieves only part of each command and lags the hand, so the commands
 //! grow until the arm keeps up: the recorded commands are larger than the
 //! achieved motion, and their size depends on the robot, unit, controller and
@@ -250,6 +251,14 @@ pub(crate) fn plan(task: TaskKind) -> Vec<Phase> {
 /// The integral term accumulates only within this distance of a target, m
 /// (no wind-up in transit).
 const INTEGRAL_ZONE: f64 = 0.03;
+
+/// ... and only while the arm has stopped short of it: moving less than
+/// this per tick, m. A lagging arm that is still on its way is not leaned
+/// on (before 2026-12-17 it was, and on `sweep`, the one task whose
+/// integral no grasp resets, the lag of the descent wound up 2.4 cm of
+/// downward lean that pressed the fingers onto the table for the whole
+/// push).
+const SETTLED_STEP: f64 = 0.0005;
 
 fn wrap(a: f64, period: f64) -> f64 {
     let mut x = a % period;
@@ -511,7 +520,11 @@ impl Expert {
         self.ticks += 1;
         let (target, _) = self.target(&phase.step, obs);
         let e = target - obs.tcp.position;
-        if matches!(phase.step, Step::Move(_)) && e.norm() < INTEGRAL_ZONE {
+        // The integral leans against what is left once the hand is at the
+        // target and the arm has stopped short of it (sag, friction).
+        let settled = (target - self.carrot).norm() < 1e-9
+            && obs.tcp_delta.fixed_rows::<3>(0).norm() < SETTLED_STEP;
+        if matches!(phase.step, Step::Move(_)) && e.norm() < INTEGRAL_ZONE && settled {
             self.integral = clamp_norm(
                 self.integral + e * self.params.integral_gain,
                 self.params.integral_limit,
@@ -525,8 +538,7 @@ impl Expert {
         // The operator's hand (the carrot) moves towards the target at the
         // operator's speed; the command is where the hand is relative to
         // where the arm is. A lagging arm gets larger commands (up to the
-        // lead limit); the integral leans against what is left near the
-        // target (sag, friction).
+        // lead limit).
         self.carrot += clamp_norm(target - self.carrot, step);
         let lead = self.carrot - obs.tcp.position;
         if lead.norm() > self.params.max_lead {
