@@ -578,3 +578,61 @@ impl Policy<TaskObs> for Expert {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point arm that achieves `alpha` of each linear command and cannot
+    /// go below `floor_z`, on `sweep`: returns, per tick, the TCP motion
+    /// it reported and whether the integral changed on that tick.
+    fn lagging_sweep(alpha: f64, floor_z: f64, ticks: usize) -> Vec<(f64, bool)> {
+        let mut ex = Expert::new(TaskKind::Sweep, ExpertParams::default());
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let mut obs = TaskObs {
+            task: TaskKind::Sweep,
+            tcp: Pose::new(Vector3::new(0.45, 0.0, 0.30), rot),
+            gripper_width: 0.08,
+            object: Pose::new(Vector3::new(0.48, -0.15, 0.01), UnitQuaternion::identity()),
+            goal: Pose::new(Vector3::new(0.48, 0.14, 0.01), UnitQuaternion::identity()),
+            tcp_delta: Vec6::zeros(),
+        };
+        let mut out = Vec::new();
+        for _ in 0..ticks {
+            let before = ex.integral;
+            let (cmd, _) = ex.act(&obs);
+            out.push((
+                obs.tcp_delta.fixed_rows::<3>(0).norm(),
+                ex.integral != before,
+            ));
+            let mut p = obs.tcp.position + cmd.fixed_rows::<3>(0) * alpha;
+            p.z = p.z.max(floor_z);
+            let d = p - obs.tcp.position;
+            obs.tcp_delta = Vec6::new(d.x, d.y, d.z, 0.0, 0.0, 0.0);
+            obs.tcp.position = p;
+            obs.tcp.rotation = ex.rot_target;
+        }
+        out
+    }
+
+    #[test]
+    fn the_integral_does_not_wind_up_while_a_lagging_arm_still_moves() {
+        let ticks = lagging_sweep(0.3, 0.0, 120);
+        for (i, &(moved, changed)) in ticks.iter().enumerate() {
+            assert!(
+                !changed || moved < SETTLED_STEP,
+                "tick {i}: the integral changed while the arm moved {moved} m"
+            );
+        }
+    }
+
+    #[test]
+    fn the_integral_leans_once_the_arm_stops_short_of_the_target() {
+        // A floor 1 cm above the push height stops the descent short.
+        let ticks = lagging_sweep(0.3, sweep::PUSH_Z + 0.01, 200);
+        assert!(
+            ticks.iter().any(|&(_, changed)| changed),
+            "the integral never leaned"
+        );
+    }
+}
