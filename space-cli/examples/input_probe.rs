@@ -16,8 +16,9 @@
 //!   asked for on the last executed tick (what an arm that tracks every
 //!   prediction exactly would have reported);
 //! - `uniform-scale`: every action of a chunk scaled down uniformly (linear
-//!   and angular parts by one factor) so that the adapter's command stays
-//!   inside its per-tick limits, instead of the limits clipping each part;
+//!   and angular parts by one factor) so that the command the calibrated
+//!   fit (W0, b0; not the online-updated map) gives stays inside the
+//!   per-tick limits, instead of the limits clipping each part;
 //! - `wide-limits`: the arm's and the adapter's per-tick angular command
 //!   limit raised from 0.15 to 0.45 rad (a counterfactual: the robot's
 //!   interface accepting faster turns);
