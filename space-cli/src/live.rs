@@ -9,7 +9,9 @@
 //! rollouts one after another, paced so that simulated time passes at
 //! `--live-speed` × the wall clock (the log times are the wall clock at
 //! speed 1). Nothing is kept for a client that connects later: record the
-//! rollouts as well (`--record N`) to watch them again.
+//! rollouts as well (`--record N`) to watch them again. After the last
+//! rollout the server stays up for up to [`LINGER`] while a client is
+//! connected, so that the messages queued for it go out.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -24,6 +26,10 @@ use crate::foxglove::Streamer;
 
 /// The address `--live` serves on when none is given.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
+
+/// How long the server keeps a connected client after the last message, so
+/// that the messages still queued for it are sent.
+pub const LINGER: Duration = Duration::from_secs(3);
 
 /// A live view: the WebSocket server and the streamer feeding it.
 pub struct Live {
@@ -102,9 +108,18 @@ impl Live {
         }
     }
 
-    /// Stop the server after the last message has gone out.
+    /// Stop the server once the last messages have gone out.
+    ///
+    /// Stopping drops whatever is still queued for a client, and nothing
+    /// in the protocol acknowledges data, so the server lingers until every
+    /// client has disconnected or [`LINGER`] has passed: without it the
+    /// last rollout's end note, queued a moment before, was often lost.
     pub fn finish(mut self) {
         if let Some(server) = self.server.take() {
+            let since = Instant::now();
+            while server.client_count() > 0 && since.elapsed() < LINGER {
+                std::thread::sleep(Duration::from_millis(20));
+            }
             server.stop().wait_blocking();
         }
     }

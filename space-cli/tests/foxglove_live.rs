@@ -180,6 +180,9 @@ fn eval_live_streams_the_rollouts_to_a_foxglove_websocket_client() {
     }
     assert_eq!(starts, 2);
     assert!(transforms > 2 * 8 * 10, "{transforms} transforms");
+    // a viewer that leaves lets the server stop at once
+    ws.close(None).unwrap();
+    while ws.read().is_ok() {}
 
     let status = child.wait().unwrap();
     let err = drain.join().unwrap();
