@@ -66,6 +66,12 @@ pub struct RecordArgs {
         "Per-episode spread of the expert's speed (factor uniform in [1 - s, 1 + s])",
         &RecordConfig::SPEED_SPREAD))]
     speed_spread: f64,
+    #[arg(long, help = flags::help(
+        "The operator's wrist speed, rad per tick (the expert's orientation turns towards each \
+         phase's at most this fast); default: none, the wrist turns as fast as the arm follows \
+         the angular command (docs/learner.md)",
+        &RecordConfig::WRIST_SPEED))]
+    wrist_speed: Option<f64>,
     #[arg(long, help = flags::help("Worker threads; default: all cores", &WORKER_THREADS))]
     threads: Option<usize>,
     /// Record only shard i of n of the episodes, e.g. `0/4`; combine with `space merge`.
@@ -189,6 +195,7 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
             ("fleet.spread", "--fleet-spread"),
             ("perturb.rate", "--perturb-rate"),
             ("speed_spread", "--speed-spread"),
+            ("expert.rot_speed", "--wrist-speed"),
         ],
     ]
     .concat();
@@ -214,6 +221,10 @@ fn record_config(args: &RecordArgs, source: Source, arm: ArmSpec) -> Result<(Rec
             Perturbations::NONE
         },
         speed_spread: args.speed_spread,
+        expert: space_sim::tasks::expert::ExpertParams {
+            rot_speed: args.wrist_speed,
+            ..Default::default()
+        },
         ..Default::default()
     };
     // The hand-held source records at the policy rate asked for too.

@@ -28,6 +28,7 @@ const CASES: &[(&str, &str)] = &[
     // record
     ("record --perturb-rate 0.9", "--perturb-rate"),
     ("record --speed-spread 2", "--speed-spread"),
+    ("record --wrist-speed 0.5", "--wrist-speed"),
     ("record --task juggle", "juggle"),
     ("record --episodes 0", "--episodes"),
     ("record --rate-hz nan", "rate"),

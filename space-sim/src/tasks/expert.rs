@@ -6,8 +6,9 @@
 //! ([`TaskObs`]: the measured TCP pose, the finger opening, the object's and
 //! the goal's poses), as a teleoperator does (DROID's VR teleoperation): the
 //! operator's hand leads the way to each phase's target at the operator's
-//! speed, and each tick the command is the hand's pose relative to the arm's
-//! measured pose (the lead; at most [`ExpertParams::max_lead`]), with a slow
+//! speed, and each tick the command is the hand's pose relative to the
+//! arm's measured pose (the lead; at most [`ExpertParams::max_lead`]), with
+//! a slow
 //! integral term near each target once the arm has stopped short of it (a
 //! person leans on the stick when the load sags the arm or friction holds it
 //! back, not while the arm is still on its way). On a compliant robot the arm
@@ -15,6 +16,15 @@
 //! grow until the arm keeps up: the recorded commands are larger than the
 //! achieved motion, and their size depends on the robot, unit, controller and
 //! rate they were recorded on — the effect SPACE removes.
+//!
+//! The orientation has no such hand by default: the angular command is the
+//! gained orientation error, clipped at [`ExpertParams::max_rot_step`], so
+//! the wrist turns as fast as the arm follows that command (a stiff UR5 at
+//! up to about 0.12 rad per tick, a compliant FR3 at about 0.04). That is
+//! what the paper's replay table asks for: replayed on the FR3 through the
+//! adapter, UR5 demos err 15–20 mm there, and the simulated ones do so only
+//! when their wrist turns faster than the FR3 can follow (docs/learner.md).
+//! [`ExpertParams::rot_speed`] gives the operator a wrist speed instead.
 
 //! A failed grasp (the fingers close to nothing) is retried from the
 //! approach, up to [`ExpertParams::max_retries`] times; then the expert
@@ -47,6 +57,14 @@ pub struct ExpertParams {
     pub max_lead: f64,
     /// Largest angular command per tick, rad. Default 0.1.
     pub max_rot_step: f64,
+    /// The operator's wrist speed, rad per tick: the hand's orientation
+    /// turns towards the phase's by at most this much per tick and leads
+    /// the arm's by at most the angle at which the angular command
+    /// saturates (`max_rot_step / rot_gain`); the same for every robot, as
+    /// one operator's hand is, and scaled with the linear speeds per
+    /// episode. Default `None`: no wrist model, the angular command is the
+    /// gained orientation error (see the module docs).
+    pub rot_speed: Option<f64>,
     /// Integral gain on the position error near a target, per tick
     /// (reset at every grasp and release, when the load changes). Default
     /// 0.25.
@@ -66,6 +84,7 @@ impl Default for ExpertParams {
             slow_step: 0.0045,
             max_lead: 0.07,
             max_rot_step: 0.1,
+            rot_speed: None,
             integral_gain: 0.25,
             integral_limit: 0.08,
             max_retries: 2,
@@ -283,6 +302,22 @@ fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
     }
 }
 
+/// `from` turned towards `to` by at most `max` rad (about the axis between
+/// them).
+fn turn_towards(
+    from: &UnitQuaternion<f64>,
+    to: &UnitQuaternion<f64>,
+    max: f64,
+) -> UnitQuaternion<f64> {
+    let d = (to * from.inverse()).scaled_axis();
+    let n = d.norm();
+    if n <= max {
+        *to
+    } else {
+        UnitQuaternion::from_scaled_axis(d * (max / n)) * from
+    }
+}
+
 /// A scripted expert for one task (see the module docs).
 #[derive(Clone, Debug)]
 pub struct Expert {
@@ -302,6 +337,9 @@ pub struct Expert {
     integral: Vector3<f64>,
     /// The operator's hand: where the TCP is being led to.
     carrot: Vector3<f64>,
+    /// The hand's orientation, which turns towards `rot_target` at the
+    /// operator's wrist speed.
+    rot_carrot: UnitQuaternion<f64>,
     /// Object→goal direction (x–y, unit) when the phase began.
     push_dir: Vector3<f64>,
     retries: u32,
@@ -328,6 +366,7 @@ impl Expert {
             rot_target: UnitQuaternion::identity(),
             integral: Vector3::zeros(),
             carrot: Vector3::zeros(),
+            rot_carrot: UnitQuaternion::identity(),
             push_dir: Vector3::x(),
             retries: 0,
             last_width: 0.0,
@@ -468,6 +507,7 @@ impl Expert {
             self.rot_target = obs.tcp.rotation;
             self.hold = obs.tcp.position;
             self.carrot = obs.tcp.position;
+            self.rot_carrot = obs.tcp.rotation;
             self.last_width = obs.gripper_width;
             self.enter(0, obs);
         }
@@ -545,9 +585,20 @@ impl Expert {
             self.carrot = obs.tcp.position + lead * (self.params.max_lead / lead.norm());
         }
         let lin = (self.carrot - obs.tcp.position) * self.params.gain + self.integral;
+        // With a wrist speed, the hand's orientation turns towards the
+        // phase's at that speed and runs ahead of the arm's by at most the
+        // angle at which the command saturates; without, it is the phase's.
+        self.rot_carrot = match self.params.rot_speed {
+            Some(speed) => {
+                let turned = turn_towards(&self.rot_carrot, &self.rot_target, speed);
+                let max_lead = self.params.max_rot_step / self.params.rot_gain.max(1e-9);
+                turn_towards(&obs.tcp.rotation, &turned, max_lead)
+            }
+            None => self.rot_target,
+        };
         let r = obs
             .tcp
-            .delta_to(&Pose::new(obs.tcp.position, self.rot_target))
+            .delta_to(&Pose::new(obs.tcp.position, self.rot_carrot))
             .ang;
         let ang = clamp_norm(r * self.params.rot_gain, self.params.max_rot_step);
         self.gripper = phase.gripper;
@@ -583,11 +634,29 @@ impl Policy<TaskObs> for Expert {
 mod tests {
     use super::*;
 
-    /// A point arm that achieves `alpha` of each linear command and cannot
-    /// go below `floor_z`, on `sweep`: returns, per tick, the TCP motion
-    /// it reported and whether the integral changed on that tick.
-    fn lagging_sweep(alpha: f64, floor_z: f64, ticks: usize) -> Vec<(f64, bool)> {
-        let mut ex = Expert::new(TaskKind::Sweep, ExpertParams::default());
+    /// What one tick of [`lagging_sweep`] saw.
+    struct Tick {
+        /// The TCP motion the arm reported, m.
+        moved: f64,
+        /// Whether the integral changed.
+        leaned: bool,
+        /// The angle the TCP turned by, rad.
+        turned: f64,
+        /// The angular command's size, rad.
+        ang_cmd: f64,
+    }
+
+    /// A point arm that achieves `alpha` of each linear command and
+    /// `alpha_rot` of each angular one and cannot go below `floor_z`, on
+    /// `sweep` (whose push turns the fingers by a quarter turn).
+    fn lagging_sweep(
+        params: ExpertParams,
+        alpha: f64,
+        alpha_rot: f64,
+        floor_z: f64,
+        ticks: usize,
+    ) -> Vec<Tick> {
+        let mut ex = Expert::new(TaskKind::Sweep, params);
         let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         let mut obs = TaskObs {
             task: TaskKind::Sweep,
@@ -601,27 +670,32 @@ mod tests {
         for _ in 0..ticks {
             let before = ex.integral;
             let (cmd, _) = ex.act(&obs);
-            out.push((
-                obs.tcp_delta.fixed_rows::<3>(0).norm(),
-                ex.integral != before,
-            ));
+            let ang: Vector3<f64> = cmd.fixed_rows::<3>(3).into_owned();
+            out.push(Tick {
+                moved: obs.tcp_delta.fixed_rows::<3>(0).norm(),
+                leaned: ex.integral != before,
+                turned: obs.tcp_delta.fixed_rows::<3>(3).norm(),
+                ang_cmd: ang.norm(),
+            });
             let mut p = obs.tcp.position + cmd.fixed_rows::<3>(0) * alpha;
             p.z = p.z.max(floor_z);
             let d = p - obs.tcp.position;
-            obs.tcp_delta = Vec6::new(d.x, d.y, d.z, 0.0, 0.0, 0.0);
+            let r = ang * alpha_rot;
+            obs.tcp_delta = Vec6::new(d.x, d.y, d.z, r.x, r.y, r.z);
             obs.tcp.position = p;
-            obs.tcp.rotation = ex.rot_target;
+            obs.tcp.rotation = UnitQuaternion::from_scaled_axis(r) * obs.tcp.rotation;
         }
         out
     }
 
     #[test]
     fn the_integral_does_not_wind_up_while_a_lagging_arm_still_moves() {
-        let ticks = lagging_sweep(0.3, 0.0, 120);
-        for (i, &(moved, changed)) in ticks.iter().enumerate() {
+        let ticks = lagging_sweep(ExpertParams::default(), 0.3, 1.0, 0.0, 120);
+        for (i, t) in ticks.iter().enumerate() {
             assert!(
-                !changed || moved < SETTLED_STEP,
-                "tick {i}: the integral changed while the arm moved {moved} m"
+                !t.leaned || t.moved < SETTLED_STEP,
+                "tick {i}: the integral changed while the arm moved {} m",
+                t.moved
             );
         }
     }
@@ -629,10 +703,47 @@ mod tests {
     #[test]
     fn the_integral_leans_once_the_arm_stops_short_of_the_target() {
         // A floor 1 cm above the push height stops the descent short.
-        let ticks = lagging_sweep(0.3, sweep::PUSH_Z + 0.01, 200);
-        assert!(
-            ticks.iter().any(|&(_, changed)| changed),
-            "the integral never leaned"
-        );
+        let ticks = lagging_sweep(ExpertParams::default(), 0.3, 1.0, sweep::PUSH_Z + 0.01, 200);
+        assert!(ticks.iter().any(|t| t.leaned), "the integral never leaned");
+    }
+
+    #[test]
+    fn turning_towards_an_orientation_stops_there_and_steps_by_at_most_max() {
+        let from = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3);
+        let to = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.0) * from;
+        let step = turn_towards(&from, &to, 0.25);
+        assert!((step.angle_to(&from) - 0.25).abs() < 1e-12);
+        assert!((step.angle_to(&to) - 0.75).abs() < 1e-12);
+        assert_eq!(turn_towards(&from, &to, 1.5), to);
+    }
+
+    #[test]
+    fn a_wrist_speed_bounds_the_turn_on_a_stiff_arm_and_a_compliant_one_still_turns() {
+        let speed = 0.03;
+        let params = ExpertParams {
+            rot_speed: Some(speed),
+            ..ExpertParams::default()
+        };
+        // An arm that follows its angular commands (α 1, the UR5's is
+        // 0.96–1.10) turns no faster than the operator's wrist; a
+        // compliant one (α 0.4, the FR3's with DROID is 0.32–0.47) gets
+        // larger commands and still completes the quarter turn.
+        for alpha_rot in [1.0, 0.4] {
+            let ticks = lagging_sweep(params, 1.0, alpha_rot, 0.0, 200);
+            let total: f64 = ticks.iter().map(|t| t.turned).sum();
+            assert!(total > 1.2, "α {alpha_rot}: turned {total} rad in all");
+            let fastest = ticks.iter().map(|t| t.turned).fold(0.0, f64::max);
+            let most = ticks.iter().map(|t| t.ang_cmd).fold(0.0, f64::max);
+            assert!(most <= ExpertParams::default().max_rot_step + 1e-12);
+            if alpha_rot == 1.0 {
+                assert!(fastest <= speed + 1e-9, "turned {fastest} rad in a tick");
+            } else {
+                assert!(most > speed, "α {alpha_rot}: largest command {most} rad");
+            }
+        }
+        // Without a wrist speed the stiff arm turns at the command's limit.
+        let ticks = lagging_sweep(ExpertParams::default(), 1.0, 1.0, 0.0, 200);
+        let fastest = ticks.iter().map(|t| t.turned).fold(0.0, f64::max);
+        assert!((fastest - ExpertParams::default().max_rot_step).abs() < 1e-9);
     }
 }

@@ -626,15 +626,21 @@ impl RecordConfig {
     pub const EPISODES: RangeSpec<usize> = RangeSpec::new(1, 10_000);
     /// Valid expert speed spreads.
     pub const SPEED_SPREAD: RangeSpec<f64> = RangeSpec::new(0.0, 0.6);
+    /// Valid operator wrist speeds ([`ExpertParams::rot_speed`]), rad per
+    /// tick: up to the interface's angular clip.
+    pub const WRIST_SPEED: RangeSpec<f64> = RangeSpec::new(0.001, 0.15);
 
     /// Check every range: the task ([`TaskConfig::check`]), the arm
-    /// ([`ArmSpec::check`]), the episode and thread counts, the fleet
-    /// ([`Fleet::check`]). [`record`] does.
+    /// ([`ArmSpec::check`]), the episode and thread counts, the expert's
+    /// wrist speed, the fleet ([`Fleet::check`]). [`record`] does.
     pub fn check(&self) -> Result<()> {
         self.task.check()?;
         self.arm.check()?;
         Self::EPISODES.check("episodes", self.episodes)?;
         Self::SPEED_SPREAD.check("speed_spread", self.speed_spread)?;
+        if let Some(w) = self.expert.rot_speed {
+            Self::WRIST_SPEED.check("expert.rot_speed", w)?;
+        }
         self.perturb.check()?;
         WORKER_THREADS.check("threads", self.threads)?;
         if let Some(f) = &self.fleet {
@@ -767,6 +773,7 @@ fn expert_for(config: &RecordConfig, seed: u64) -> ExpertParams {
     ExpertParams {
         fast_step: config.expert.fast_step * f,
         slow_step: config.expert.slow_step * f,
+        rot_speed: config.expert.rot_speed.map(|w| w * f),
         ..config.expert
     }
 }
