@@ -10,7 +10,7 @@
 #
 # Defaults: out/learner-grid, all six tasks, 3 seeds, 50 rollouts, 50 demos,
 # fr3. Extra `space train` flags can be given in $TRAIN_FLAGS, extra
-# `space record` flags in $RECORD_FLAGS. About 1 min per task and seed on
+# `space record` flags in $RECORD_FLAGS, a prebuilt binary in $SPACE_BIN. About 1 min per task and seed on
 # 2 cores (release build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,8 +20,14 @@ SEEDS=${3:-3}
 ROLLOUTS=${4:-50}
 DEMOS=${5:-50}
 ROBOT=${6:-fr3}
-cargo build --release -q -p space-cli
-S=target/release/space
+# $SPACE_BIN: a prebuilt `space` to run instead (no build), e.g. a copy
+# that a rebuild during the grid cannot replace.
+if [ -n "${SPACE_BIN:-}" ]; then
+  S=$SPACE_BIN
+else
+  cargo build --release -q -p space-cli
+  S=target/release/space
+fi
 mkdir -p "$OUT"
 ROWS="$OUT/runs.tsv"
 : > "$ROWS"

@@ -72,9 +72,13 @@ fn adapter(c: &mut Criterion) {
                 black_box(ad.observe(&o, &u));
             })
         });
+        // (no updates at all: the case was filtered out of this run)
         let st = ad.stats();
         assert!(
-            st.updates > 0 && st.rolled_back == 0 && st.clipped == 0,
+            st.rolled_back == 0
+                && st.clipped == 0
+                && st.skipped_outlier == 0
+                && st.skipped_non_finite == 0,
             "{name}: every timed step must be an ordinary update: {st:?}"
         );
     }
