@@ -29,18 +29,13 @@
 //! Prints the success count and, per rollout, the adapter's counters.
 
 use anyhow::{bail, Context, Result};
-use space_cli::engine::{prepare, EvalSetting, ExecutorKind, LayoutSet, SimPolicy};
-use space_core::calib::ValidCalibParams;
-use space_core::exec::{ExecParams, Execution, Executor};
-use space_core::{
-    Action, ActionAdapter, ActionTarget, AdapterParams, Policy, RotationConvention,
-    ValidAdapterParams,
-};
-use space_sim::arm::SimArmConfig;
-use space_sim::robots::{ArmSpec, PlantKind};
+use space_cli::engine::{prepare, ExecutorKind, SimPolicy};
+use space_cli::experiments::rollout_setting;
+use space_core::exec::{Execution, Executor};
+use space_core::{Action, ActionAdapter, ActionTarget, AdapterParams, Policy, RotationConvention};
 use space_sim::tasks::rollout::{rollout, RolloutOptions};
-use space_sim::tasks::{Task, TaskConfig, TaskKind, TaskObs};
-use space_sim::{AnyTaskEnv, FaultPlan, HardwareUnit, RobotKind};
+use space_sim::tasks::{Task, TaskKind, TaskObs};
+use space_sim::{AnyTaskEnv, HardwareUnit, RobotKind};
 
 const MODES: [&str; 8] = [
     "none",
@@ -143,30 +138,15 @@ fn main() -> Result<()> {
         "ur5" => (RobotKind::Ur5, HardwareUnit::ur5_unit_1()),
         other => bail!("unknown robot {other}: fr3 or ur5"),
     };
-    let setting = EvalSetting {
+    // the reproduction's setting for the zero-shot rollouts (run seed 0)
+    let mut setting = rollout_setting(
         robot,
-        arm: ArmSpec {
-            plant: PlantKind::Rapier,
-            config: SimArmConfig::seeded(0),
-            unit: Some(unit),
-            ..Default::default()
-        },
-        task: TaskConfig::new(TaskKind::Sweep),
-        executor: ExecutorKind::Adapter,
-        exec: ExecParams::default(),
-        calib: ValidCalibParams::default(),
-        calib_seed: 77,
-        adapter: ValidAdapterParams::default(),
+        unit,
+        TaskKind::Sweep,
+        ExecutorKind::Adapter,
         rollouts,
-        seed: 100_000,
-        continuous: false,
-        trace: false,
-        adapter_file: None,
-        faults: FaultPlan::default(),
-        layouts: LayoutSet::Evaluation,
-        record: 0,
-    };
-    let mut setting = setting;
+        0,
+    );
     let mut params = AdapterParams::default();
     if mode.split('+').any(|m| m == "wide-limits") {
         setting.arm.config.limits.ang_max = 0.45;

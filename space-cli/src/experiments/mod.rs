@@ -46,7 +46,7 @@ pub use spec::{ClaimSpec, Condition, ExperimentSpec, PaperFigure};
 pub use table::TABLE;
 
 use crate::cache::{Cache, SourceSpec};
-use crate::engine::{EvalOutcome, EvalSetting, LayoutSet};
+use crate::engine::{EvalOutcome, EvalSetting, ExecutorKind, LayoutSet};
 use crate::plot::{self, Bar};
 use crate::preset::Preset;
 use crate::results::{mean, Experiment, FailurePhases, Pooled, Row};
@@ -75,6 +75,47 @@ pub fn ids() -> impl Iterator<Item = &'static str> {
 /// The experiment `id`.
 pub fn by_id(id: &str) -> Option<&'static ExperimentSpec> {
     TABLE.iter().find(|e| e.id == id)
+}
+
+/// The evaluation setting `space reproduce` runs rollouts with, on `robot`'s
+/// `unit` and `task` with `executor`, for a run with base seed `run_seed`:
+/// the rapier plant at the default 15 Hz, nominal gains, the default
+/// calibration (seed `run_seed + 77`), the evaluation layouts from seed
+/// `run_seed + 100000`, no faults, nothing traced or recorded. The
+/// experiments change what their condition varies (rate, Kp, payload,
+/// continuous adaptation); examples that probe a reproduction's policies
+/// start from it too.
+pub fn rollout_setting(
+    robot: RobotKind,
+    unit: HardwareUnit,
+    task: TaskKind,
+    executor: ExecutorKind,
+    rollouts: usize,
+    run_seed: u64,
+) -> EvalSetting {
+    EvalSetting {
+        robot,
+        arm: ArmSpec {
+            plant: PlantKind::Rapier,
+            config: SimArmConfig::seeded(run_seed),
+            unit: Some(unit),
+            ..Default::default()
+        },
+        task: TaskConfig::new(task),
+        executor,
+        exec: ExecParams::default(),
+        calib: ValidCalibParams::default(),
+        calib_seed: run_seed.wrapping_add(77),
+        adapter: ValidAdapterParams::default(),
+        rollouts,
+        seed: run_seed.wrapping_add(100_000),
+        continuous: false,
+        trace: false,
+        adapter_file: None,
+        faults: FaultPlan::default(),
+        layouts: LayoutSet::Evaluation,
+        record: 0,
+    }
 }
 
 /// Runs experiments into one output folder (plots in `OUT/plots/`, the
@@ -258,33 +299,14 @@ impl Runner {
                 anyhow::bail!("condition {}: the UR5 has no unit 2", c.id)
             }
         };
-        let mut s = EvalSetting {
-            robot,
-            arm: ArmSpec {
-                plant: PlantKind::Rapier,
-                config: SimArmConfig::seeded(self.seed),
-                unit: Some(unit),
-                ..Default::default()
-            },
-            task: TaskConfig::new(task),
-            executor,
-            exec: ExecParams::default(),
-            calib: ValidCalibParams::default(),
-            calib_seed: self.seed.wrapping_add(77),
-            adapter: ValidAdapterParams::default(),
-            rollouts: if deploy.ablation_rollouts {
-                self.preset.ablation_rollouts
-            } else {
-                self.preset.rollouts
-            },
-            seed: self.seed.wrapping_add(100_000),
-            continuous: deploy.continuous,
-            trace: deploy.trace,
-            adapter_file: None,
-            faults: FaultPlan::default(),
-            layouts: LayoutSet::Evaluation,
-            record: 0,
+        let rollouts = if deploy.ablation_rollouts {
+            self.preset.ablation_rollouts
+        } else {
+            self.preset.rollouts
         };
+        let mut s = rollout_setting(robot, unit, task, executor, rollouts, self.seed);
+        s.continuous = deploy.continuous;
+        s.trace = deploy.trace;
         s.arm.config.control_rate_hz = deploy.rate_hz;
         s.arm.kp_scale = deploy.kp_scale;
         if let Some(kg) = deploy.object_mass_kg {
