@@ -85,6 +85,22 @@ pub fn by_id(id: &str) -> Option<&'static ExperimentSpec> {
 /// experiments change what their condition varies (rate, Kp, payload,
 /// continuous adaptation); examples that probe a reproduction's policies
 /// start from it too.
+///
+/// ```
+/// use space_cli::engine::ExecutorKind;
+/// use space_cli::experiments::rollout_setting;
+/// use space_sim::tasks::TaskKind;
+/// use space_sim::{HardwareUnit, RobotKind};
+/// let s = rollout_setting(
+///     RobotKind::Fr3,
+///     HardwareUnit::fr3_unit_1(),
+///     TaskKind::Sweep,
+///     ExecutorKind::Adapter,
+///     20,
+///     0,
+/// );
+/// assert_eq!((s.calib_seed, s.seed, s.rollouts), (77, 100_000, 20));
+/// ```
 pub fn rollout_setting(
     robot: RobotKind,
     unit: HardwareUnit,
