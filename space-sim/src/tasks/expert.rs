@@ -644,6 +644,8 @@ mod tests {
         turned: f64,
         /// The angular command's size, rad.
         ang_cmd: f64,
+        /// The TCP position before the tick, base frame, m.
+        tcp: Vector3<f64>,
     }
 
     /// A point arm that achieves `alpha` of each linear command and
@@ -676,6 +678,7 @@ mod tests {
                 leaned: ex.integral != before,
                 turned: obs.tcp_delta.fixed_rows::<3>(3).norm(),
                 ang_cmd: ang.norm(),
+                tcp: obs.tcp.position,
             });
             let mut p = obs.tcp.position + cmd.fixed_rows::<3>(0) * alpha;
             p.z = p.z.max(floor_z);
@@ -697,6 +700,32 @@ mod tests {
                 "tick {i}: the integral changed while the arm moved {} m",
                 t.moved
             );
+        }
+    }
+
+    #[test]
+    fn the_sweep_expert_enters_the_push_zone_only_at_the_push_height() {
+        // The slab at (0.48, -0.15), the goal at +y: the push is along +y.
+        // Below 6 cm and until the push height is reached, the TCP stays at
+        // least `BACK` behind the slab's centre (5 mm tolerance), on a
+        // lagging arm and on a stiff one.
+        for alpha in [0.3, 1.0] {
+            let ticks = lagging_sweep(ExpertParams::default(), alpha, 1.0, 0.0, 200);
+            let low = sweep::PUSH_Z + 0.005;
+            let reached = ticks
+                .iter()
+                .position(|t| t.tcp.z < low)
+                .expect("never reached the push height");
+            for (i, t) in ticks[..reached].iter().enumerate() {
+                let behind = -0.15 - t.tcp.y;
+                if t.tcp.z < 0.06 && behind > -0.05 {
+                    assert!(
+                        behind > sweep::BACK - 0.005,
+                        "alpha {alpha}, tick {i}: {behind} m behind the slab at z = {} m",
+                        t.tcp.z
+                    );
+                }
+            }
         }
     }
 

@@ -10,6 +10,13 @@
 //!   no grasp ever made in the episode. The expert pushes with both
 //!   fingertips of the open gripper (finger axis across the push), 1 cm
 //!   above the table.
+//! - The expert's plan: to [`BACK`] behind the slab at 10 cm, straight down
+//!   to the push height there, push, lift. The descent closes in on the slab
+//!   by nothing, so the push zone (less than [`BACK`] behind the slab) is
+//!   entered only at the push height. A descent that also closed in (to
+//!   8.5 cm behind, the plan before 2026-12-18) taught the policies to blend
+//!   the two phases: they pushed while still descending, at 2.6–3.7 cm, and
+//!   slid the fingertips over the 2 cm slab (docs/learner.md).
 //!
 //! Training ranges: `ox ∈ [0.42, 0.56]`, `oy ∈ [−0.20, −0.10]`,
 //! `oyaw ∈ [−0.3, 0.3]`, `gx ∈ [0.44, 0.54]`, `gy ∈ [0.10, 0.18]`.
@@ -28,6 +35,9 @@ pub(crate) const SLAB: [f64; 3] = [0.10, 0.10, 0.02];
 pub(crate) const TARGET_HALF: f64 = 0.06;
 /// TCP height while pushing, m.
 pub(crate) const PUSH_Z: f64 = 0.02;
+/// How far behind the slab's centre, along the push, the expert lines up
+/// and descends, m.
+pub(crate) const BACK: f64 = 0.10;
 
 pub(crate) const RANGES: [[f64; 2]; 6] = [
     [0.42, 0.56],
@@ -90,7 +100,7 @@ pub(crate) fn plan() -> Vec<Phase> {
     vec![
         Phase::go(
             Target::Behind {
-                back: 0.10,
+                back: BACK,
                 z: 0.10,
             },
             0.0,
@@ -99,7 +109,7 @@ pub(crate) fn plan() -> Vec<Phase> {
         .orient(Orient::Push),
         Phase::go(
             Target::Behind {
-                back: 0.085,
+                back: BACK,
                 z: PUSH_Z,
             },
             0.0,
