@@ -68,8 +68,8 @@ pub fn dataset_key(config: &RecordConfig) -> RecordConfig {
 }
 
 /// What a checkpoint's cache entry is keyed by: its sources and the
-/// training configuration (thread count included: training is
-/// bit-identical for a given count only).
+/// training configuration (its shard count, `threads`, included: training
+/// is bit-identical for a given count only).
 pub fn model_key(sources: &[SourceSpec], config: &TrainConfig) -> serde_json::Value {
     serde_json::json!({ "sources": sources, "config": config })
 }
@@ -82,7 +82,7 @@ fn eval_hit(cached: &CachedEval, model: &Path, setting: &EvalSetting) -> Result<
 
 impl Cache {
     /// The cache of output folder `out` (`out/cache`); datasets are recorded
-    /// and models trained with `threads` workers.
+    /// with `threads` workers (models train on the caller's pool).
     pub fn new(out: &Path, threads: usize) -> Self {
         Self {
             dir: out.join("cache"),
@@ -90,8 +90,8 @@ impl Cache {
         }
     }
 
-    /// The cache in folder `dir`; datasets are recorded and models trained
-    /// with `threads` workers.
+    /// The cache in folder `dir`; datasets are recorded with `threads`
+    /// workers (models train on the caller's pool).
     pub fn in_dir(dir: &Path, threads: usize) -> Self {
         Self {
             dir: dir.to_path_buf(),
@@ -149,8 +149,11 @@ impl Cache {
         Ok(file)
     }
 
-    /// Train (or reuse) the checkpoint `key` from `sources` with `config`
-    /// (its thread count is replaced by the cache's).
+    /// Train (or reuse) the checkpoint `key` from `sources` with `config`.
+    /// Its shards (`config.threads`) run on the rayon pool this is called
+    /// in ([`Trainer::on_caller_pool`]), so trainings started together in
+    /// one pool share its threads; the bits depend on the shard count, not
+    /// on the pool's size.
     pub fn model(
         &self,
         key: &str,
@@ -162,10 +165,6 @@ impl Cache {
         let dir = self.dir.join("models").join(format!("{key}-s{seed}"));
         let model = dir.join("model");
         let cfg_path = dir.join("config.json");
-        let config = TrainConfig {
-            threads: self.threads,
-            ..config
-        };
         let key_json = model_key(sources, &config);
         if model.join("model.json").exists()
             && self.load_abs::<serde_json::Value>(&cfg_path).as_ref() == Some(&key_json)
@@ -188,7 +187,7 @@ impl Cache {
                     .with_proprio_mask(s.mask),
             );
         }
-        let mut trainer = Trainer::new(config, train_sources)?;
+        let mut trainer = Trainer::new(config, train_sources)?.on_caller_pool();
         trainer.train()?;
         std::fs::create_dir_all(&dir)?;
         trainer.save_checkpoint(&model)?;

@@ -129,12 +129,20 @@ impl Preset {
         }
     }
 
+    /// The shards every batch of every experiment's training is cut into
+    /// ([`TrainConfig::threads`]), whatever the machine's core count or
+    /// `--threads`: the shard count fixes the arithmetic, so a run gives the
+    /// same bits on 1, 2 or 64 cores. Two, the count the committed runs
+    /// were made with.
+    pub const TRAIN_SHARDS: usize = 2;
+
     /// The one training configuration of every experiment, for training
-    /// seed `seed`: [`TrainConfig::default`] with the seed (and the smoke
-    /// budget, if any).
+    /// seed `seed`: [`TrainConfig::default`] with the seed, batches cut into
+    /// [`Self::TRAIN_SHARDS`] shards (and the smoke budget, if any).
     pub fn train_config(&self, seed: u64) -> TrainConfig {
         let mut config = TrainConfig {
             seed,
+            threads: Self::TRAIN_SHARDS,
             ..TrainConfig::default()
         };
         if let Some(b) = self.train_budget {
@@ -217,14 +225,16 @@ mod tests {
     }
 
     /// One training configuration serves every experiment: `quick` and
-    /// `full` train exactly as `space train` does with no flags (only the
-    /// seed differs), so the learner's measured base success applies.
+    /// `full` train exactly as `space train --threads 2` does with no other
+    /// flag (only the seed differs), so the learner's measured base success
+    /// applies; the two shards make the bits the same on any core count.
     #[test]
     fn quick_and_full_train_with_the_learners_defaults() {
         for p in [Preset::quick(), Preset::full()] {
             for seed in [0, 7] {
                 let want = TrainConfig {
                     seed,
+                    threads: 2,
                     ..TrainConfig::default()
                 };
                 assert_eq!(p.train_config(seed), want, "{}", p.name);

@@ -1,7 +1,7 @@
 //! `report.md` from the results of `reproduce` ([`crate::results`] only).
 
 use crate::experiments::verdict::{Verdict, RULE};
-use crate::results::{show_tally, ReproduceResults};
+use crate::results::{show_tally, ReproduceResults, Stages};
 use std::fmt::Write;
 
 /// The report: a summary of the verdicts and the one rule they follow;
@@ -17,7 +17,7 @@ pub fn markdown(r: &ReproduceResults) -> String {
     let _ = writeln!(
         s,
         "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), trained with {}), \
-         seed {}, {} on {}; this invocation took {:.0} s (steps found in its cache are reused, not re-run){}.\n",
+         seed {}, {} on {}; this invocation took {:.0} s ({}; steps found in its cache are reused, not re-run){}.\n",
         r.preset.name,
         r.preset.rollouts,
         r.preset.ablation_rollouts,
@@ -27,6 +27,10 @@ pub fn markdown(r: &ReproduceResults) -> String {
         r.date,
         r.machine,
         r.wall_s,
+        r.experiments
+            .iter()
+            .fold(Stages::default(), |a, e| a.plus(e.stages))
+            .show(r.wall_s),
         if r.shard.count > 1 {
             format!(" (shard {}/{})", r.shard.index, r.shard.count)
         } else {
@@ -97,7 +101,7 @@ pub fn markdown(r: &ReproduceResults) -> String {
         for p in &e.plots {
             let _ = writeln!(s, "\n![{}]({p})", e.title);
         }
-        let _ = writeln!(s, "\n_{:.0} s._", e.wall_s);
+        let _ = writeln!(s, "\n_{:.0} s: {}._", e.wall_s, e.stages.show(e.wall_s));
     }
     s
 }

@@ -133,6 +133,9 @@ pub struct Experiment {
     pub numbers: serde_json::Map<String, serde_json::Value>,
     /// Wall time of this invocation's share of the experiment, s.
     pub wall_s: f64,
+    /// Where that wall time went (zeros in files written before it).
+    #[serde(default)]
+    pub stages: Stages,
     /// How the failed rollouts of each rollout condition ended (conditions
     /// without failures left out). Absent in files written before it.
     #[serde(default)]
@@ -142,6 +145,41 @@ pub struct Experiment {
     /// label. Absent in files written before it.
     #[serde(default)]
     pub home: Vec<HomeRate>,
+}
+
+/// Where an experiment's wall time went, s. A dataset, checkpoint or
+/// evaluation served from the cache costs (almost) nothing; the rest of
+/// `wall_s` is the experiment's own measurements (replays, tracking runs,
+/// trajectory calibrations) and its report.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stages {
+    /// Recording demonstrations with the scripted experts, s.
+    pub record_s: f64,
+    /// Training policies, s.
+    pub train_s: f64,
+    /// Rollout evaluations, each with its adapter calibration, s.
+    pub eval_s: f64,
+}
+
+impl Stages {
+    /// `self` plus `other`, stage by stage.
+    pub fn plus(self, other: Stages) -> Stages {
+        Stages {
+            record_s: self.record_s + other.record_s,
+            train_s: self.train_s + other.train_s,
+            eval_s: self.eval_s + other.eval_s,
+        }
+    }
+
+    /// "recording X s, training Y s, rollouts Z s, other W s" of a wall
+    /// time `wall_s`.
+    pub fn show(&self, wall_s: f64) -> String {
+        let other = (wall_s - self.record_s - self.train_s - self.eval_s).max(0.0);
+        format!(
+            "recording {:.0} s, training {:.0} s, rollouts {:.0} s, other {:.0} s",
+            self.record_s, self.train_s, self.eval_s, other
+        )
+    }
 }
 
 /// A policy's success where its training data was recorded.
@@ -240,6 +278,7 @@ impl Experiment {
             plots: vec![],
             numbers: Default::default(),
             wall_s: 0.0,
+            stages: Stages::default(),
             failures: vec![],
             home: vec![],
         }

@@ -463,12 +463,12 @@ fn a_reproduce_fanned_out_as_a_slurm_array_of_3_and_merged_equals_the_unsharded_
     let flags = [
         "--smoke", "--only", "raw", "--only", "rate", "--only", "payload",
     ];
-    // one thread, as each array task below (training is bit-identical
-    // for a given thread count)
+    // two threads where each array task below has one: the numbers do
+    // not depend on the thread count (every training has the same shards)
     ok(space()
         .arg("reproduce")
         .args(flags)
-        .args(["--threads", "1", "--out"])
+        .args(["--threads", "2", "--out"])
         .arg(dir.path().join("whole"))
         .output()
         .unwrap());

@@ -89,6 +89,7 @@
 //!   (`space_core::exec`), not the policy's.
 
 mod error;
+mod exec;
 
 pub mod checkpoint;
 pub mod data;

@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::exec::Exec;
 use crate::mlp::TensorInfo;
 use crate::{Error, Result};
 
@@ -139,7 +140,7 @@ impl AdamState {
         grad: &[f32],
         grad_scale: f32,
         lr: f64,
-        pool: Option<&rayon::ThreadPool>,
+        exec: &Exec,
     ) {
         use rayon::prelude::*;
         self.t += 1;
@@ -178,15 +179,16 @@ impl AdamState {
                 &mut self.v[r.clone()],
                 &grad[r],
             );
-            match pool {
-                Some(pool) if p.len() > CHUNK => pool.install(|| {
+            if exec.is_parallel() && p.len() > CHUNK {
+                exec.run(|_| {
                     p.par_chunks_mut(CHUNK)
                         .zip(m.par_chunks_mut(CHUNK))
                         .zip(v.par_chunks_mut(CHUNK))
                         .zip(g.par_chunks(CHUNK))
                         .for_each(|(((p, m), v), g)| kernel(p, m, v, g))
-                }),
-                _ => kernel(p, m, v, g),
+                })
+            } else {
+                kernel(p, m, v, g)
             }
         }
     }
@@ -276,12 +278,15 @@ fn chunk_sum(c: &[f32]) -> f64 {
 
 /// Sum of squares of `x` in `f64`, in fixed [`CHUNK`]s added in order
 /// (deterministic for any thread count).
-pub(crate) fn sum_squares(x: &[f32], pool: Option<&rayon::ThreadPool>) -> f64 {
+pub(crate) fn sum_squares(x: &[f32], exec: &Exec) -> f64 {
     use rayon::prelude::*;
-    let partial: Vec<f64> = match pool {
-        Some(pool) => pool.install(|| x.par_chunks(CHUNK).map(chunk_sum).collect()),
-        None => x.chunks(CHUNK).map(chunk_sum).collect(),
-    };
+    let partial: Vec<f64> = exec.run(|par| {
+        if par {
+            x.par_chunks(CHUNK).map(chunk_sum).collect()
+        } else {
+            x.chunks(CHUNK).map(chunk_sum).collect()
+        }
+    });
     partial.iter().sum()
 }
 
@@ -331,7 +336,15 @@ mod tests {
         let mut p = [1.0f32];
         let (mut m, mut v, mut pr) = (0.0f64, 0.0f64, 1.0f64);
         for (t, g) in [0.5f64, -0.25].iter().enumerate() {
-            st.update(&cfg, &tensors, &mut p, &[*g as f32], 1.0, 1e-2, None);
+            st.update(
+                &cfg,
+                &tensors,
+                &mut p,
+                &[*g as f32],
+                1.0,
+                1e-2,
+                &Exec::Serial,
+            );
             let t = t as i32 + 1;
             pr *= 1.0 - 1e-2 * 0.1;
             m = 0.9 * m + 0.1 * g;
@@ -343,6 +356,17 @@ mod tests {
         assert!((p[0] as f64 - pr).abs() < 1e-6, "{} vs {pr}", p[0]);
         let x: Vec<f32> = (0..40000).map(|i| (i % 7) as f32 - 3.0).collect();
         let want: f64 = x.iter().map(|v| (*v as f64).powi(2)).sum();
-        assert_eq!(sum_squares(&x, None), want);
+        assert_eq!(sum_squares(&x, &Exec::Serial), want);
+        // the same bits on a pool of its own and on the caller's pool
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let bits = sum_squares(&x, &Exec::Serial).to_bits();
+        assert_eq!(
+            pool.install(|| sum_squares(&x, &Exec::Caller)).to_bits(),
+            bits
+        );
+        assert_eq!(sum_squares(&x, &Exec::Own(pool)).to_bits(), bits);
     }
 }

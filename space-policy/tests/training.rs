@@ -117,6 +117,44 @@ fn same_seed_and_threads_give_bit_identical_weights() {
     assert_ne!(a, e);
 }
 
+/// The shard count fixes the arithmetic, not the cores that run it: a
+/// 2-shard trainer on its own 2-thread pool, on a 1-thread caller pool,
+/// and as one of three trainers sharing a 2-thread caller pool give the
+/// same bits (and 1 shard gives others).
+#[test]
+fn trainers_sharing_the_callers_pool_give_their_own_pools_bits() {
+    let eps = toy(10, 20, 1, SourceKind::Robot, 0);
+    let trainer = |seed, threads| {
+        Trainer::new(
+            small_config(3, seed, threads),
+            vec![Source::new("arm", eps.clone())],
+        )
+        .unwrap()
+    };
+    let train = |mut tr: Trainer| {
+        tr.train().unwrap();
+        bits(tr.mlp().params())
+    };
+    let own: Vec<_> = (0..3).map(|s| train(trainer(20 + s, 2))).collect();
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let one = pool(1).install(|| train(trainer(20, 2).on_caller_pool()));
+    assert_eq!(one, own[0]);
+    let shared: Vec<_> = pool(2).install(|| {
+        use rayon::prelude::*;
+        (0..3u64)
+            .into_par_iter()
+            .map(|s| train(trainer(20 + s, 2).on_caller_pool()))
+            .collect()
+    });
+    assert_eq!(shared, own);
+    assert_ne!(train(trainer(20, 1).on_caller_pool()), own[0]);
+}
+
 #[test]
 fn save_then_load_gives_bit_identical_outputs() {
     let eps = toy(6, 15, 2, SourceKind::Robot, 0);

@@ -49,7 +49,7 @@ use crate::cache::{Cache, SourceSpec};
 use crate::engine::{EvalOutcome, EvalSetting, ExecutorKind, LayoutSet};
 use crate::plot::{self, Bar};
 use crate::preset::Preset;
-use crate::results::{mean, Experiment, FailurePhases, Pooled, Row};
+use crate::results::{mean, Experiment, FailurePhases, Pooled, Row, Stages};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use space_core::calib::ValidCalibParams;
@@ -144,13 +144,15 @@ pub struct Runner {
     cache: Cache,
     progress: ProgressBar,
     current: String,
+    /// Where the current experiment's time went so far.
+    stages: std::sync::Mutex<Stages>,
 }
 
 impl Runner {
     /// A runner writing to `out` with `preset` and base seed `seed`, on
     /// `threads` workers (default: all cores). Results do not depend on the
-    /// thread count, except through training (bit-identical for a given
-    /// count; the count is part of the checkpoints' cache key).
+    /// thread count: every training cuts its batches into
+    /// [`Preset::TRAIN_SHARDS`] shards, however many workers run them.
     pub fn new(
         out: impl AsRef<Path>,
         preset: Preset,
@@ -169,6 +171,7 @@ impl Runner {
             pool,
             progress: ProgressBar::hidden(),
             current: String::new(),
+            stages: Default::default(),
         })
     }
 
@@ -216,12 +219,14 @@ impl Runner {
         })?;
         self.current = id.to_string();
         self.status("starting");
+        *self.stages.lock().expect("stage times") = Stages::default();
         let t = Instant::now();
         let measured = measure(self, spec).with_context(|| format!("experiment {id}"))?;
         let mut e = self
             .assemble(spec, measured)
             .with_context(|| format!("experiment {id}"))?;
         e.wall_s = t.elapsed().as_secs_f64();
+        e.stages = *self.stages.lock().expect("stage times");
         Ok(e)
     }
 
@@ -234,19 +239,53 @@ impl Runner {
         &self.cache
     }
 
-    /// Record (or reuse) a dataset.
-    pub(crate) fn dataset(&self, key: &str, config: RecordConfig) -> Result<PathBuf> {
-        self.cache.dataset(key, config, &|s| self.status(s))
+    /// `f()`, its wall time added to the current experiment's `stage`.
+    fn timed<R>(&self, stage: fn(&mut Stages) -> &mut f64, f: impl FnOnce() -> R) -> R {
+        let t = Instant::now();
+        let r = f();
+        *stage(&mut self.stages.lock().expect("stage times")) += t.elapsed().as_secs_f64();
+        r
     }
 
-    /// Train (or reuse) one model per training seed.
-    pub(crate) fn models(&self, key: &str, sources: &[SourceSpec]) -> Result<Vec<PathBuf>> {
-        (0..self.preset.seeds as u64)
-            .map(|s| {
-                let config = self.preset.train_config(self.seed.wrapping_add(s));
-                self.cache.model(key, sources, config, &|m| self.status(m))
-            })
-            .collect()
+    /// Record (or reuse) a dataset.
+    pub(crate) fn dataset(&self, key: &str, config: RecordConfig) -> Result<PathBuf> {
+        self.timed(
+            |s| &mut s.record_s,
+            || self.cache.dataset(key, config, &|s| self.status(s)),
+        )
+    }
+
+    /// Train (or reuse) one model per training seed for each of `jobs`
+    /// (the policy's slot, its cache key, its sources), every training of
+    /// the batch at once on the runner's workers: each trainer's shards run
+    /// as tasks of the one pool, so the cores stay busy through the serial
+    /// parts of each step, and the checkpoints are the same bits as when
+    /// trained one after another.
+    pub(crate) fn train(&self, jobs: &[(Trained, String, Vec<SourceSpec>)]) -> Result<Models> {
+        use rayon::prelude::*;
+        let seeds = self.preset.seeds as u64;
+        let runs: Vec<(usize, u64)> = (0..jobs.len())
+            .flat_map(|j| (0..seeds).map(move |s| (j, s)))
+            .collect();
+        let paths = self.timed(
+            |s| &mut s.train_s,
+            || {
+                self.pool.install(|| {
+                    runs.par_iter()
+                        .map(|&(j, s)| {
+                            let (_, key, sources) = &jobs[j];
+                            let config = self.preset.train_config(self.seed.wrapping_add(s));
+                            self.cache.model(key, sources, config, &|m| self.status(m))
+                        })
+                        .collect::<Result<Vec<_>>>()
+                })
+            },
+        )?;
+        let mut models = Models::default();
+        for (&(j, _), path) in runs.iter().zip(paths) {
+            models.slot(jobs[j].0).push(path);
+        }
+        Ok(models)
     }
 
     /// The recording of `episodes` demos of `task` from `source` on the
@@ -279,11 +318,18 @@ impl Runner {
             "fr3-unit1-pnp-box",
             self.record_config(TaskKind::PnpBox, Source::Fr3, self.preset.unit_demos, 0),
         )?;
-        Ok(Models {
-            delta: self.models("unit1-delta", &[delta(&data, false)])?,
-            command: self.models("unit1-command", &[command(&data, false)])?,
-            ..Default::default()
-        })
+        self.train(&[
+            (
+                Trained::Delta,
+                "unit1-delta".into(),
+                vec![delta(&data, false)],
+            ),
+            (
+                Trained::Command,
+                "unit1-command".into(),
+                vec![command(&data, false)],
+            ),
+        ])
     }
 
     /// Roll the unit-1 pick-and-place policies ([`Runner::unit_models`])
@@ -341,24 +387,45 @@ impl Runner {
         models: &Models,
         m: &mut Measured,
     ) -> Result<()> {
+        use rayon::prelude::*;
         let t = Some(task);
+        // Every (condition, training seed) evaluation at once on the
+        // runner's workers: the calibration that starts each evaluation
+        // runs beside the others' rollouts. Each outcome is the same as
+        // when evaluated alone.
+        let mut jobs = Vec::new();
         for c in spec.conditions {
             let How::Rollouts { policy, cache, .. } = c.how else {
                 continue;
             };
             let setting = self.setting(c, task)?;
             let key = expand(cache, t);
-            let mut evals = Vec::new();
             for (s, model) in models.get(policy)?.iter().enumerate() {
-                evals.push(self.cache.eval(
-                    &format!("{key}-s{s}"),
-                    model,
-                    &setting,
-                    &self.pool,
-                    &|x| self.status(x),
-                )?);
+                jobs.push((c.id, format!("{key}-s{s}"), model, setting.clone()));
             }
-            let id = expand(c.id, t);
+        }
+        let outcomes = self.timed(
+            |t| &mut t.eval_s,
+            || {
+                self.pool.install(|| {
+                    jobs.par_iter()
+                        .map(|(_, key, model, setting)| {
+                            self.cache
+                                .eval(key, model, setting, &self.pool, &|x| self.status(x))
+                        })
+                        .collect::<Result<Vec<_>>>()
+                })
+            },
+        )?;
+        let mut by_condition: Vec<(&str, Vec<EvalOutcome>)> = Vec::new();
+        for ((id, ..), outcome) in jobs.iter().zip(outcomes) {
+            match by_condition.last_mut() {
+                Some((last, evals)) if last == id => evals.push(outcome),
+                _ => by_condition.push((id, vec![outcome])),
+            }
+        }
+        for (id, evals) in by_condition {
+            let id = expand(id, t);
             m.values
                 .insert(id.clone(), Measurement::rate(Pooled::of(&evals)));
             m.evals.insert(id, evals);
@@ -408,9 +475,13 @@ impl Runner {
         setting.trace = true;
         setting.rollouts = setting.rollouts.min(Self::PATH_ROLLOUTS);
         let key = format!("{}-paths-s0", expand(cache, Some(task)));
-        let eval = self
-            .cache
-            .eval(&key, model, &setting, &self.pool, &|x| self.status(x))?;
+        let eval = self.timed(
+            |t| &mut t.eval_s,
+            || {
+                self.cache
+                    .eval(&key, model, &setting, &self.pool, &|x| self.status(x))
+            },
+        )?;
         let paths = plot::RolloutPath::of(&eval.outcomes);
         let label = fill(c.label, &|n| m.var(n, Some(task)))?;
         plot::rollout_paths(
@@ -575,6 +646,16 @@ pub(crate) struct Models {
 }
 
 impl Models {
+    fn slot(&mut self, which: Trained) -> &mut Vec<PathBuf> {
+        match which {
+            Trained::Delta => &mut self.delta,
+            Trained::Command => &mut self.command,
+            Trained::Fr3Only => &mut self.fr3_only,
+            Trained::SourceOnly => &mut self.source_only,
+            Trained::SourceOnlyCommand => &mut self.source_only_command,
+        }
+    }
+
     fn get(&self, which: Trained) -> Result<&[PathBuf]> {
         let m = match which {
             Trained::Delta => &self.delta,

@@ -3,7 +3,8 @@
 //! (`hand`), another unit of the same robot (`unit`) and fleet data
 //! (`many-units`).
 
-use super::{command, cross_command, cross_delta, delta, ExperimentSpec, Measured, Models, Runner};
+use super::spec::Trained::{Command, Delta, Fr3Only, SourceOnly, SourceOnlyCommand};
+use super::{command, cross_command, cross_delta, delta, ExperimentSpec, Measured, Runner};
 use anyhow::Result;
 use space_sim::tasks::record::{Fleet, Source};
 use space_sim::tasks::TaskKind;
@@ -31,20 +32,33 @@ pub(super) fn cotrain(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
             &format!("ur5-{t}"),
             r.record_config(task, Source::Ur5, p.cotrain_ur5, seed(2000)),
         )?;
-        let models = Models {
-            delta: r.models(
-                &format!("cotrain-{t}-delta"),
-                &[delta(&fr3, false), cross_delta(&ur5)],
-            )?,
-            command: r.models(
-                &format!("cotrain-{t}-command"),
-                &[command(&fr3, false), cross_command(&ur5)],
-            )?,
-            fr3_only: r.models(&format!("fr3only-{t}-delta"), &[delta(&fr3, false)])?,
-            source_only: r.models(&format!("ur5only-{t}-delta"), &[cross_delta(&ur5)])?,
-            source_only_command: r
-                .models(&format!("ur5only-{t}-command"), &[cross_command(&ur5)])?,
-        };
+        let models = r.train(&[
+            (
+                Delta,
+                format!("cotrain-{t}-delta"),
+                vec![delta(&fr3, false), cross_delta(&ur5)],
+            ),
+            (
+                Command,
+                format!("cotrain-{t}-command"),
+                vec![command(&fr3, false), cross_command(&ur5)],
+            ),
+            (
+                Fr3Only,
+                format!("fr3only-{t}-delta"),
+                vec![delta(&fr3, false)],
+            ),
+            (
+                SourceOnly,
+                format!("ur5only-{t}-delta"),
+                vec![cross_delta(&ur5)],
+            ),
+            (
+                SourceOnlyCommand,
+                format!("ur5only-{t}-command"),
+                vec![cross_command(&ur5)],
+            ),
+        ])?;
         r.evaluate(spec, task, &models, &mut m)?;
     }
     let gap = m.average_pct("{t}_space")? - m.average_pct("{t}_command")?;
@@ -65,11 +79,14 @@ pub(super) fn zero_shot(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
         "ur5-sweep",
         r.record_config(TaskKind::Sweep, Source::Ur5, p.zero_shot_ur5, 3000),
     )?;
-    let models = Models {
-        delta: r.models("zeroshot-delta", &[cross_delta(&ur5)])?,
-        command: r.models("zeroshot-command", &[cross_command(&ur5)])?,
-        ..Default::default()
-    };
+    let models = r.train(&[
+        (Delta, "zeroshot-delta".into(), vec![cross_delta(&ur5)]),
+        (
+            Command,
+            "zeroshot-command".into(),
+            vec![cross_command(&ur5)],
+        ),
+    ])?;
     r.evaluate(spec, TaskKind::Sweep, &models, &mut m)?;
     Ok(m)
 }
@@ -90,11 +107,18 @@ pub(super) fn hand(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> {
         "fr3-hand-pnp-box",
         r.record_config(task, Source::Fr3, p.hand_fr3, 5000),
     )?;
-    let models = Models {
-        delta: r.models("hand-delta", &[delta(&fr3, true), cross_delta(&hand)])?,
-        command: r.models("hand-command", &[command(&fr3, true), cross_delta(&hand)])?,
-        ..Default::default()
-    };
+    let models = r.train(&[
+        (
+            Delta,
+            "hand-delta".into(),
+            vec![delta(&fr3, true), cross_delta(&hand)],
+        ),
+        (
+            Command,
+            "hand-command".into(),
+            vec![command(&fr3, true), cross_delta(&hand)],
+        ),
+    ])?;
     r.evaluate(spec, task, &models, &mut m)?;
     Ok(m)
 }
@@ -125,11 +149,14 @@ pub(super) fn many_units(r: &Runner, spec: &ExperimentSpec) -> Result<Measured> 
             seed: r.seed().wrapping_add(11),
         });
         let data = r.dataset(&format!("fleet-{t}"), cfg)?;
-        let models = Models {
-            delta: r.models(&format!("fleet-{t}-delta"), &[delta(&data, false)])?,
-            command: r.models(&format!("fleet-{t}-command"), &[command(&data, false)])?,
-            ..Default::default()
-        };
+        let models = r.train(&[
+            (Delta, format!("fleet-{t}-delta"), vec![delta(&data, false)]),
+            (
+                Command,
+                format!("fleet-{t}-command"),
+                vec![command(&data, false)],
+            ),
+        ])?;
         r.evaluate(spec, task, &models, &mut m)?;
     }
     Ok(m)

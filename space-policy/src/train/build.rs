@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use super::{History, Shard, SourceFingerprint, TrainConfig, Trainer};
 use crate::checkpoint;
 use crate::data::{fit_normalizers, SampleSet, Source, ACTION_DIM};
+use crate::exec::Exec;
 use crate::features::{FeatureSpec, InputLayout};
 use crate::mlp::{Mlp, MlpConfig};
 use crate::norm::Normalizer;
@@ -114,7 +115,7 @@ impl Trainer {
             perms,
             steps_per_epoch,
         } = build_sampler(&config, &train);
-        let pool = build_pool(&config)?;
+        let exec = build_exec(&config)?;
         let shards = (0..config.threads)
             .map(|_| Shard {
                 grad: vec![0.0; mlp.num_params()],
@@ -146,12 +147,37 @@ impl Trainer {
             perms,
             batch_counts,
             shards,
-            pool,
+            exec,
             step: 0,
             epoch: 0,
             steps_per_epoch,
             fingerprint,
         })
+    }
+
+    /// Runs the [`TrainConfig::threads`] shards of every batch as tasks of
+    /// the rayon pool the caller runs in (the global pool outside any),
+    /// instead of a pool of the trainer's own, so several trainers started
+    /// inside one pool share its threads. The result is the same bits:
+    /// the shard count, not the cores that run the shards, fixes the
+    /// arithmetic.
+    ///
+    /// ```
+    /// # use space_policy::{toy, Source, TrainConfig, Trainer};
+    /// let eps = toy::reach_episodes(&toy::ToyConfig::default());
+    /// let config = TrainConfig { epochs: 1, threads: 2, ..TrainConfig::default() };
+    /// let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    /// let mut trainer = Trainer::new(config, vec![Source::new("arm", eps)])?
+    ///     .on_caller_pool();
+    /// pool.install(|| trainer.train())?;
+    /// # Ok::<(), space_policy::Error>(())
+    /// ```
+    #[must_use]
+    pub fn on_caller_pool(mut self) -> Self {
+        if self.config.threads > 1 {
+            self.exec = Exec::Caller;
+        }
+        self
     }
 }
 
@@ -383,19 +409,14 @@ fn build_sampler(config: &TrainConfig, train: &[SampleSet]) -> Sampler {
     }
 }
 
-/// The worker pool, when more than one thread is asked for.
-fn build_pool(config: &TrainConfig) -> Result<Option<rayon::ThreadPool>> {
-    let pool = if config.threads > 1 {
-        Some(
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(config.threads)
-                .build()
-                .map_err(|e| {
-                    Error::invalid("threads", config.threads, format!("thread pool: {e}"))
-                })?,
-        )
-    } else {
-        None
-    };
-    Ok(pool)
+/// The trainer's own worker pool, when more than one thread is asked for.
+fn build_exec(config: &TrainConfig) -> Result<Exec> {
+    if config.threads <= 1 {
+        return Ok(Exec::Serial);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(config.threads)
+        .build()
+        .map_err(|e| Error::invalid("threads", config.threads, format!("thread pool: {e}")))?;
+    Ok(Exec::Own(pool))
 }

@@ -33,6 +33,7 @@ use rand_chacha::ChaCha8Rng;
 use space_core::{ActionTarget, RotationConvention};
 
 use crate::data::{SampleSet, ACTION_DIM};
+use crate::exec::Exec;
 use crate::features::{FeatureSpec, InputLayout};
 use crate::mlp::{Mlp, TensorInfo, Workspace};
 use crate::norm::Normalizer;
@@ -158,7 +159,7 @@ pub struct Trainer {
     batch_counts: Vec<usize>,
     batch: Vec<(u32, u32)>,
     shards: Vec<Shard>,
-    pool: Option<rayon::ThreadPool>,
+    exec: Exec,
     step: u64,
     epoch: usize,
     steps_per_epoch: usize,
@@ -283,13 +284,15 @@ impl Trainer {
                 let noise = noise.as_ref().map(|n| (n, lo));
                 run_shard(shard, mlp, sets, rows, (d, h, head), inv_count, true, noise);
             };
-            match &self.pool {
-                Some(pool) => {
-                    use rayon::prelude::*;
-                    pool.install(|| self.shards.par_iter_mut().enumerate().for_each(job));
+            let shards = &mut self.shards;
+            self.exec.run(|par| {
+                use rayon::prelude::*;
+                if par {
+                    shards.par_iter_mut().enumerate().for_each(job)
+                } else {
+                    shards.iter_mut().enumerate().for_each(job)
                 }
-                None => self.shards.iter_mut().enumerate().for_each(job),
-            }
+            });
         }
         let sse: f64 = self.shards.iter().map(|s| s.sse).sum();
         let loss = sse / count;
@@ -312,15 +315,16 @@ impl Trainer {
                     }
                 }
             };
-            match &self.pool {
-                Some(pool) => {
-                    use rayon::prelude::*;
-                    pool.install(|| grad.par_chunks_mut(CHUNK).enumerate().for_each(add));
+            self.exec.run(|par| {
+                use rayon::prelude::*;
+                if par {
+                    grad.par_chunks_mut(CHUNK).enumerate().for_each(add)
+                } else {
+                    grad.chunks_mut(CHUNK).enumerate().for_each(add)
                 }
-                None => grad.chunks_mut(CHUNK).enumerate().for_each(add),
-            }
+            });
         }
-        let grad_norm = sum_squares(grad, self.pool.as_ref()).sqrt();
+        let grad_norm = sum_squares(grad, &self.exec).sqrt();
         if !grad_norm.is_finite() {
             return Err(Error::NonFinite {
                 what: "gradient norm",
@@ -338,7 +342,7 @@ impl Trainer {
             grad,
             scale,
             lr,
-            self.pool.as_ref(),
+            &self.exec,
         );
         self.step += 1;
         Ok(StepStats {
