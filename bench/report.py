@@ -429,8 +429,55 @@ def main():
         lines.append("")
         with open(profile) as f:
             lines.extend(l.rstrip("\n") for l in f if l.startswith("|"))
+    lines.extend(reproduce_profiles(args.work, root))
     with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")
+
+
+def reproduce_profiles(work, root):
+    """The stage tables of this run's `reproduce --quick` (if it ran) and of
+    the committed full run (if its results.json has stage times)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "profile_reproduce", os.path.join(os.path.dirname(__file__), "profile-reproduce.py")
+    )
+    prof = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(prof)
+    out = []
+    for path, title, note in [
+        (
+            os.path.join(work, "reproduce", "results.json"),
+            "## Profile: this run's `reproduce --quick`",
+            "timed in this run",
+        ),
+        (
+            os.path.join(root, "results", "reproduce-full", "results.json"),
+            "## Profile: the committed `reproduce --full`",
+            "not timed in this run: read from `results/reproduce-full/results.json`",
+        ),
+    ]:
+        if not os.path.exists(path):
+            continue
+        results = load_json(path)
+        try:
+            table = prof.profile_lines(results)
+        except ValueError:
+            continue
+        out += [
+            "",
+            title,
+            "",
+            f"Where the wall time went ({note}; `python3 bench/profile-reproduce.py "
+            f"results.json`): {prof.describe(results)}. Recording, training and rollouts "
+            "(each evaluation with its adapter calibration) are timed by `space reproduce` "
+            "itself; the trainings of an experiment run at once, as do its evaluations; "
+            "other is each experiment's own measurements (replays, tracking runs, "
+            "trajectory calibrations) and its report.",
+            "",
+        ]
+        out += table
+    return out
 
 
 if __name__ == "__main__":

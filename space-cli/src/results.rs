@@ -396,6 +396,28 @@ pub fn mean(v: impl Iterator<Item = f64>) -> f64 {
 pub(crate) mod tests {
     use super::*;
 
+    /// Stage times add up stage by stage, the rest of the wall time is
+    /// "other" (never negative), and files without them read as zeros.
+    #[test]
+    fn stage_times_add_up_and_old_files_read_as_zero() {
+        let a = Stages {
+            record_s: 1.0,
+            train_s: 2.0,
+            eval_s: 3.0,
+        };
+        let b = a.plus(a);
+        assert_eq!((b.record_s, b.train_s, b.eval_s), (2.0, 4.0, 6.0));
+        assert_eq!(
+            b.show(20.0),
+            "recording 2 s, training 4 s, rollouts 6 s, other 8 s"
+        );
+        assert!(b.show(5.0).ends_with("other 0 s"));
+        let mut e = serde_json::to_value(Experiment::new("x", "X", String::new())).unwrap();
+        e.as_object_mut().unwrap().remove("stages");
+        let back: Experiment = serde_json::from_value(e).unwrap();
+        assert_eq!(back.stages, Stages::default());
+    }
+
     /// Failed rollouts are counted by how they ended: a fault, a timeout
     /// with the gripper never closed, a timeout after closing it (or
     /// unknown, for outcomes recorded without the flag); the successes

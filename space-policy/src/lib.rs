@@ -15,7 +15,10 @@
 //!   warm-up + cosine decay, gradient clipping and balanced per-batch
 //!   co-training over several sources (equal shares by default), with
 //!   per-source proprio masking. Same seed and thread count → bit-identical
-//!   weights. The motion loss is in physical units by default
+//!   weights: the thread count is the number of shards a batch is cut into,
+//!   and the bits depend on it, not on how many cores run the shards
+//!   ([`Trainer::on_caller_pool`] runs them on the caller's rayon pool, so
+//!   several trainers share one pool's threads). The motion loss is in physical units by default
 //!   ([`ActionScale::Physical`]: one scale for the linear channels, rotation
 //!   weighed at a 1 m lever arm), training inputs get Gaussian noise of 0.1
 //!   standard deviations ([`TrainConfig::obs_noise`]), and
@@ -81,8 +84,8 @@
 //!   shared by every chunk step and source (a command source and a delta
 //!   source of very different scales share its statistics).
 //! - Training data lives in memory (every sample's features and chunk).
-//! - Bit-identical results need the same thread count and the same CPU
-//!   feature set (the GEMM kernels are chosen at run time).
+//! - Bit-identical results need the same thread count (shard count) and the
+//!   same CPU feature set (the GEMM kernels are chosen at run time).
 //! - Resume needs the same sources (checked by a fingerprint of the
 //!   normalised samples) and keeps the original epoch count and schedule.
 //! - Temporal ensembling and re-planning are the executor's job

@@ -95,8 +95,15 @@ fn replays(r: &Runner, n: usize) -> Result<Replays> {
         seed: r.seed(),
         ..Default::default()
     };
-    let ur5 = record_demos(&setup, RobotKind::Ur5, &ArmSpec::default())?;
-    let fr3 = record_demos(&setup, RobotKind::Fr3, &ArmSpec::default())?;
+    // The two recordings, then the three replays, side by side on the
+    // runner's workers: each is deterministic on its own.
+    let (ur5, fr3) = r.pool.install(|| {
+        rayon::join(
+            || record_demos(&setup, RobotKind::Ur5, &ArmSpec::default()),
+            || record_demos(&setup, RobotKind::Fr3, &ArmSpec::default()),
+        )
+    });
+    let (ur5, fr3) = (ur5?, fr3?);
     let on = |unit: HardwareUnit, eps: &[_]| -> Result<PerEpisode> {
         let row = replay_demos(&setup, RobotKind::Fr3, &target(r, unit), eps)?;
         Ok(PerEpisode {
@@ -104,12 +111,23 @@ fn replays(r: &Runner, n: usize) -> Result<Replays> {
             adapter: row.per_episode.iter().map(|e| e.2).collect(),
         })
     };
+    let ((ur5_on_fr3, u1_on_u1), u1_on_u2) = r.pool.install(|| {
+        rayon::join(
+            || {
+                rayon::join(
+                    || on(HardwareUnit::fr3_unit_1(), &ur5),
+                    || on(HardwareUnit::fr3_unit_1(), &fr3),
+                )
+            },
+            || on(HardwareUnit::fr3_unit_2(), &fr3),
+        )
+    });
     let c = Replays {
         n,
         seed: r.seed(),
-        ur5_on_fr3: on(HardwareUnit::fr3_unit_1(), &ur5)?,
-        u1_on_u1: on(HardwareUnit::fr3_unit_1(), &fr3)?,
-        u1_on_u2: on(HardwareUnit::fr3_unit_2(), &fr3)?,
+        ur5_on_fr3: ur5_on_fr3?,
+        u1_on_u1: u1_on_u1?,
+        u1_on_u2: u1_on_u2?,
     };
     r.cache().store("replay-tasks.json", &c)?;
     Ok(c)
