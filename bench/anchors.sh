@@ -65,7 +65,7 @@ log "installing the anchors' Python packages (a no-op when present)"
 # --- build everything first, so no compilation overlaps a measurement ------
 log "building benches, the read_throughput example and the CLI (release)"
 cargo bench -p space-sim --bench physics_step --no-run >"$WORK/logs/build.log" 2>&1
-cargo bench -p space-policy --bench train_throughput --no-run >>"$WORK/logs/build.log" 2>&1
+cargo bench -p space-policy --bench train_throughput --bench inference --no-run >>"$WORK/logs/build.log" 2>&1
 cargo bench -p space-core --bench mcap_read --bench core_math --no-run >>"$WORK/logs/build.log" 2>&1
 cargo build --release -p space-core --example read_throughput >>"$WORK/logs/build.log" 2>&1
 if [ "$SKIP_REPRODUCE" = 0 ]; then
@@ -111,6 +111,15 @@ cargo bench -p space-policy --bench train_throughput >"$WORK/logs/train_ours.log
 keep_criterion train_step
 log "PyTorch MLP anchor (~60 s)"
 "$PY" bench/torch_mlp.py >"$WORK/results/torch.json" 2>"$WORK/logs/torch.log"
+
+# --- 2b. inference: one observation -> one 16 x 7 chunk, then PyTorch --------
+wait_quiet inference
+log "inference (criterion, ~10 s)"
+mark inference
+cargo bench -p space-policy --bench inference >"$WORK/logs/inference_ours.log" 2>&1
+keep_criterion inference
+log "PyTorch batch-1 inference anchor (~15 s)"
+"$PY" bench/torch_infer.py >"$WORK/results/torch_infer.json" 2>"$WORK/logs/torch_infer.log"
 
 # --- 3. MCAP read: the same files on both sides ----------------------------
 wait_quiet mcap

@@ -23,6 +23,8 @@ PHYS_CMD = "cargo bench -p space-sim --bench physics_step -- nomatch_xyz"
 MUJOCO_CMD = "python bench/mujoco_fr3.py"
 TRAIN_CMD = "cargo bench -p space-policy --bench train_throughput"
 TORCH_CMD = "python bench/torch_mlp.py"
+INFER_CMD = "cargo bench -p space-policy --bench inference"
+TORCH_INFER_CMD = "python bench/torch_infer.py"
 MCAP_RUST_CMD = (
     "cargo run --release -p space-core --example read_throughput -- --write DIR --repeats 10 FILE"
 )
@@ -246,6 +248,32 @@ def main():
             if contention
             else ""
         )
+    )
+
+    # 2b. inference
+    inf_ns = criterion_median_ns(work, "inference/act_3x256_in32_chunk16x7", "inference")
+    ti = load_json(os.path.join(res, "torch_infer.json"))
+    rows.append(
+        (
+            "Policy inference, one observation → one 16 × 7 chunk, MLP 32→3×256→112, "
+            "batch 1, 1 thread: µs per call (lower is better)",
+            f"{inf_ns / 1e3:.2f} µs",
+            f"{ti['no_grad_us_median']:.1f} µs (PyTorch {ti['torch_version']}, `no_grad`)",
+            f"{inf_ns / 1e3 / ti['no_grad_us_median']:.3f} "
+            f"(ours {ti['no_grad_us_median'] * 1e3 / inf_ns:.1f}× faster)",
+            f"`{INFER_CMD}` (`inference/act_3x256_in32_chunk16x7`, criterion median) "
+            f"vs `{TORCH_INFER_CMD}`",
+        )
+    )
+    notes.append(
+        "**Inference.** Ours: `Policy::act` (space-policy/benches/inference.rs): standardise "
+        "the 32 features, the MLP's forward pass (one GEMV per layer, no allocation), "
+        "de-standardise the 112 outputs into 16 `Action`s; criterion median. PyTorch: the "
+        "same network and the same standardisation around it, batch 1, "
+        "`torch.set_num_threads(1)`, under `torch.no_grad()`, median of three 2 s windows "
+        f"after 2000 warm-up calls; under `torch.inference_mode()` it takes "
+        f"{ti['inference_mode_us_median']:.1f} µs. The 672 KiB of f32 weights are read once "
+        "per call, so the figure is set by the cache level they stream from."
     )
 
     # 3. MCAP

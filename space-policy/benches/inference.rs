@@ -1,14 +1,24 @@
 //! Inference latency: one observation → one 16 × 7 chunk through
 //! `Policy::act` (normalise, mask, 3 × 256 ReLU MLP, denormalise).
 //!
-//! Measured on the project's 2-core AMD EPYC (Zen 1), idle: 12.5 µs per
-//! chunk; PyTorch 2.15 CPU in the same window: 127.6 µs. The 672 KiB of
-//! `f32` weights exceed the 512 KiB L2, so the pass streams from L3: the
-//! GEMV runs at L3 bandwidth, not at the FMA peak.
+//! `bash bench/anchors.sh` runs it beside PyTorch's batch-1 `no_grad`
+//! forward pass of the same network (`bench/torch_infer.py`) and puts both in
+//! BENCHMARKS.md. The 672 KiB of `f32` weights are read once per call, so the
+//! figure is set by where they stream from: on the project's 2-core AMD EPYC
+//! (Zen 3, 512 KiB of L2 per core) they do not fit in L2 and come from L3.
+//!
+//! Two more cases bound it: `gemv_256x256_l2_resident` is one 256 → 256
+//! linear layer (256 KiB of weights, which stay in L2) through the same
+//! kernel, so its bytes per second are the most the kernel draws from L2;
+//! `gemv_8x256x256_streamed` is eight such layers (2 MiB), which together
+//! exceed L2 (so they stream from the next level, as the
+//! policy's do). The policy's 672 KiB divided by the first rate is its time if
+//! all of it fitted in L2.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use space_core::{Action, Policy};
-use space_policy::{Source, TrainConfig, Trainer};
+use space_policy::mlp::InferenceScratch;
+use space_policy::{Activation, Mlp, MlpConfig, Source, TrainConfig, Trainer};
 
 mod common;
 
@@ -37,6 +47,38 @@ fn bench(c: &mut Criterion) {
             policy
                 .act(std::hint::black_box(&obs), &mut chunk)
                 .expect("act")
+        })
+    });
+    // The kernel's ceilings: one L2-resident layer, and a volume that is not.
+    let layer = MlpConfig {
+        input_dim: 256,
+        hidden: vec![],
+        output_dim: 256,
+        activation: Activation::Relu,
+        layer_norm: false,
+    };
+    let x: Vec<f32> = (0..256).map(|i| (i as f32 * 0.37).sin()).collect();
+    let mut y = vec![0.0f32; 256];
+    let one = Mlp::new(layer.clone(), 1).expect("layer");
+    let mut scratch = InferenceScratch::for_mlp(&one);
+    g.throughput(criterion::Throughput::Bytes(256 * 256 * 4));
+    g.bench_function("gemv_256x256_l2_resident", |b| {
+        b.iter(|| {
+            one.forward_one(std::hint::black_box(&x), &mut scratch, &mut y)
+                .expect("forward")
+        })
+    });
+    // 672 KiB ≈ 2.625 of these layers; 8 of them (2 MiB) are well past L2.
+    let many: Vec<Mlp> = (0..8)
+        .map(|s| Mlp::new(layer.clone(), s).expect("layer"))
+        .collect();
+    g.throughput(criterion::Throughput::Bytes(8 * 256 * 256 * 4));
+    g.bench_function("gemv_8x256x256_streamed", |b| {
+        b.iter(|| {
+            for m in &many {
+                m.forward_one(std::hint::black_box(&x), &mut scratch, &mut y)
+                    .expect("forward");
+            }
         })
     });
     g.finish();
