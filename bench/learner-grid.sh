@@ -10,7 +10,10 @@
 #
 # Defaults: out/learner-grid, all six tasks, 3 seeds, 50 rollouts, 50 demos,
 # fr3. Extra `space train` flags can be given in $TRAIN_FLAGS, extra
-# `space record` flags in $RECORD_FLAGS, a prebuilt binary in $SPACE_BIN. About 1 min per task and seed on
+# `space record` flags in $RECORD_FLAGS, extra `space eval` flags in
+# $EVAL_FLAGS, a prebuilt binary in $SPACE_BIN. With REUSE_MODELS=1 a
+# checkpoint already in OUT is evaluated again instead of retrained (training
+# is deterministic: a retrained one is the same bits). About 1 min per task and seed on
 # 2 cores (release build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,11 +44,14 @@ for task in $TASKS; do
   for kind in command delta; do
     for seed in $(seq 0 $((SEEDS - 1))); do
       run="$OUT/$task/$kind-$seed"
+      if [ -z "${REUSE_MODELS:-}" ] || [ ! -f "$run/model/model.json" ]; then
+        # shellcheck disable=SC2086
+        $S train --source "$data:$kind" --seed "$seed" ${TRAIN_FLAGS:-} \
+          --out "$run" --restart > /dev/null
+      fi
       # shellcheck disable=SC2086
-      $S train --source "$data:$kind" --seed "$seed" ${TRAIN_FLAGS:-} \
-        --out "$run" --restart > /dev/null
       $S eval --model "$run/model" --robot "$ROBOT" --rollouts "$ROLLOUTS" \
-        --out "$run/eval" > /dev/null
+        ${EVAL_FLAGS:-} --out "$run/eval" > /dev/null
       ok=$(grep -o '"successes": [0-9]*' "$run/eval/results.json" | head -1 | grep -o '[0-9]*$')
       fvu=$(grep -o '"val_unexplained_variance": [-0-9.e]*' "$run/results.json" | grep -o '[-0-9.e]*$' || echo nan)
       printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$task" "$kind" "$seed" "$ok" "$ROLLOUTS" "$fvu" | tee -a "$ROWS"

@@ -50,9 +50,16 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Actions executed from each chunk before re-planning (1 to the
-    /// policy's chunk length).
-    #[arg(long, default_value_t = 4)]
-    execute: usize,
+    /// policy's chunk length). Default 4 of 16, the paper's protocol, which
+    /// `space reproduce` follows.
+    #[arg(long)]
+    execute: Option<usize>,
+    /// Temporal ensembling (ACT-style) instead of `--execute`: re-plan every
+    /// tick and execute the average of every chunk's prediction for the
+    /// tick, weighted exp(−D · i), i = 0 the oldest (ACT uses D = 0.01).
+    /// Measured on six tasks in docs/learner.md. Default `off`.
+    #[arg(long, value_name = "D|off", value_parser = parse_ensemble_decay)]
+    ensemble_decay: Option<Ensemble>,
     /// Calibration motion: random (the paper's), circle or square.
     #[arg(long, default_value_t = CalibPattern::Random,
           value_parser = typed::<CalibPattern>(CalibPattern::NAMES))]
@@ -465,8 +472,14 @@ fn check_flags(args: &EvalArgs) -> Result<CheckedFlags> {
     if let Some(n) = args.threads {
         flags::check("--threads", &WORKER_THREADS, n)?;
     }
-    if args.execute == 0 {
+    if args.execute == Some(0) {
         usage!("--execute must be at least 1");
+    }
+    if args.execute.is_some() && matches!(args.ensemble_decay, Some(Ensemble(Some(_)))) {
+        usage!(
+            "--execute sets how often to re-plan and temporal ensembling re-plans every tick: \
+             give --execute or --ensemble-decay, not both"
+        );
     }
     let shard = match &args.shard {
         Some(s) => match Shard::from_flag(s, &|k| std::env::var(k).ok()) {
@@ -656,6 +669,24 @@ fn check_adapter_file(args: &EvalArgs, checked: &CheckedFlags) -> Result<()> {
     Ok(())
 }
 
+/// `--ensemble-decay`: the decay of temporal ensembling, or `None` (`off`;
+/// `null` in `run.json`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(transparent)]
+pub(crate) struct Ensemble(pub(crate) Option<f64>);
+
+fn parse_ensemble_decay(s: &str) -> std::result::Result<Ensemble, String> {
+    if s.eq_ignore_ascii_case("off") {
+        return Ok(Ensemble(None));
+    }
+    match s.parse::<f64>() {
+        Ok(d) if d.is_finite() && d >= 0.0 => Ok(Ensemble(Some(d))),
+        _ => Err(format!(
+            "`{s}` is neither `off` nor a decay >= 0 (ACT uses 0.01)"
+        )),
+    }
+}
+
 /// The evaluation setting, with `--execute` checked against the policy's
 /// chunk length.
 fn build_setting(
@@ -667,11 +698,18 @@ fn build_setting(
 ) -> Result<EvalSetting> {
     let horizon = Policy::<TaskObs>::horizon(policy);
     let exec = ExecParams {
-        execute: args.execute,
-        ..Default::default()
+        execute: args.execute.unwrap_or(ExecParams::default().execute),
+        ensemble_decay: args.ensemble_decay.and_then(|e| e.0),
     };
     if let Err(e) = exec.check(horizon, executor.mode()) {
-        usage!("--execute: {e}");
+        let flag = match e {
+            space_core::Error::InvalidParameter {
+                name: "ensemble_decay",
+                ..
+            } => "--ensemble-decay",
+            _ => "--execute",
+        };
+        usage!("{flag}: {e}");
     }
     Ok(EvalSetting {
         robot: checked.robot,

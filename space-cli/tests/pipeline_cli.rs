@@ -110,6 +110,19 @@ fn record_train_eval_writes_results_and_is_deterministic_across_threads() {
         .unwrap()
         .is_empty());
     assert_eq!(a["eval"]["calibration"], b["eval"]["calibration"]);
+    // The paper's execute-4-of-16 by default; temporal ensembling on
+    // request, and the executed actions differ.
+    assert_eq!(a["eval"]["setting"]["exec"]["execute"], 4);
+    assert_eq!(
+        a["eval"]["setting"]["exec"]["ensemble_decay"],
+        serde_json::Value::Null
+    );
+    let e = eval(&model, &d.join("ee"), &["--ensemble-decay", "0.01"]);
+    assert_eq!(e["eval"]["setting"]["exec"]["ensemble_decay"], 0.01);
+    assert_ne!(
+        e["eval"]["outcomes"][0]["tracking_error_mm"],
+        a["eval"]["outcomes"][0]["tracking_error_mm"]
+    );
     let w = a["eval"]["calibration"]["w0_diag"][0].as_f64().unwrap();
     assert!(
         w > 1.2,
