@@ -53,12 +53,14 @@ pub struct EvalArgs {
     /// policy's chunk length). Default 4 of 16, the paper's protocol, which
     /// `space reproduce` follows.
     #[arg(long)]
+    #[serde(serialize_with = "execute_or_default")]
     execute: Option<usize>,
     /// Temporal ensembling (ACT-style) instead of `--execute`: re-plan every
     /// tick and execute the average of every chunk's prediction for the
     /// tick, weighted exp(−D · i), i = 0 the oldest (ACT uses D = 0.01).
     /// Measured on six tasks in docs/learner.md. Default `off`.
     #[arg(long, value_name = "D|off", value_parser = parse_ensemble_decay)]
+    #[serde(skip_serializing_if = "Option::is_none")]
     ensemble_decay: Option<Ensemble>,
     /// Calibration motion: random (the paper's), circle or square.
     #[arg(long, default_value_t = CalibPattern::Random,
@@ -669,13 +671,22 @@ fn check_adapter_file(args: &EvalArgs, checked: &CheckedFlags) -> Result<()> {
     Ok(())
 }
 
+/// `--execute` in `run.json` as the number of actions executed (4 when not
+/// given), as before the flag became optional, so earlier runs still match.
+fn execute_or_default<S: serde::Serializer>(
+    execute: &Option<usize>,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_u64(execute.unwrap_or(ExecParams::default().execute) as u64)
+}
+
 /// `--ensemble-decay`: the decay of temporal ensembling, or `None` (`off`;
 /// `null` in `run.json`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(transparent)]
 pub(crate) struct Ensemble(pub(crate) Option<f64>);
 
-fn parse_ensemble_decay(s: &str) -> std::result::Result<Ensemble, String> {
+pub(crate) fn parse_ensemble_decay(s: &str) -> std::result::Result<Ensemble, String> {
     if s.eq_ignore_ascii_case("off") {
         return Ok(Ensemble(None));
     }

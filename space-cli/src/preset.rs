@@ -3,7 +3,9 @@
 //! one training configuration ([`Preset::train_config`]): the learner's
 //! defaults, what `space train` does with no flags, for `quick` and `full`.
 
+use crate::engine::ExecutorKind;
 use serde::{Deserialize, Serialize};
+use space_core::exec::{ExecMode, ExecParams};
 use space_policy::TrainConfig;
 use space_sim::tasks::TaskKind;
 
@@ -55,6 +57,13 @@ pub struct Preset {
     pub many_tasks: Vec<TaskKind>,
     /// Teleop episodes per replay condition.
     pub replay_episodes: usize,
+    /// `None` (every preset): chunks executed 4 of 16, then re-planned, as
+    /// in the paper. `Some(D)` (`space reproduce --ensemble-decay D`):
+    /// temporal ensembling with decay D in every evaluation but delta
+    /// accumulation's, a departure from the paper's protocol (left out of
+    /// `results.json` when `None`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ensemble_decay: Option<f64>,
 }
 
 impl Preset {
@@ -78,6 +87,7 @@ impl Preset {
             fleet_demos: 60,
             many_tasks: vec![TaskKind::MarkerToCup],
             replay_episodes: 5,
+            ensemble_decay: None,
         }
     }
 
@@ -103,6 +113,7 @@ impl Preset {
             fleet_demos: 2,
             many_tasks: vec![TaskKind::MarkerToCup],
             replay_episodes: 1,
+            ensemble_decay: None,
         }
     }
 
@@ -126,6 +137,7 @@ impl Preset {
             fleet_demos: 200,
             many_tasks: vec![TaskKind::MarkerToCup, TaskKind::MarkerFromCup],
             replay_episodes: 10,
+            ensemble_decay: None,
         }
     }
 
@@ -163,6 +175,18 @@ impl Preset {
                 )
             }
             Some(b) => format!("{} epochs × {} steps of 256", b.epochs, b.steps_per_epoch),
+        }
+    }
+
+    /// How `executor` runs its chunks in this preset: 4 of 16 and re-plan,
+    /// or temporal ensembling (never for delta accumulation, whose targets
+    /// are anchored at each chunk's start).
+    pub fn exec(&self, executor: ExecutorKind) -> ExecParams {
+        ExecParams {
+            ensemble_decay: self
+                .ensemble_decay
+                .filter(|_| executor.mode() != ExecMode::Accumulate),
+            ..ExecParams::default()
         }
     }
 

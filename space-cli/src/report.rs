@@ -16,13 +16,20 @@ pub fn markdown(r: &ReproduceResults) -> String {
     let _ = writeln!(s, "# SPACE in simulation: reproduction report\n");
     let _ = writeln!(
         s,
-        "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), trained with {}), \
+        "Preset `{}` ({} rollouts per condition, {} for ablations, {} training seed(s), trained with {}, {}), \
          seed {}, {} on {}; this invocation took {:.0} s ({}; steps found in its cache are reused, not re-run){}.\n",
         r.preset.name,
         r.preset.rollouts,
         r.preset.ablation_rollouts,
         r.preset.seeds,
         r.preset.train_budget_text(),
+        match r.preset.ensemble_decay {
+            None => "chunks executed 4 of 16, then re-planned, as in the paper".to_string(),
+            Some(d) => format!(
+                "**chunks executed by temporal ensembling (decay {d}; delta accumulation 4 of 16), \
+                 not the paper's 4 of 16**"
+            ),
+        },
         r.seed,
         r.date,
         r.machine,

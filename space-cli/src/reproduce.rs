@@ -41,6 +41,13 @@ pub struct ReproduceArgs {
     rollouts: Option<usize>,
     #[arg(long, help = crate::flags::help("Override the number of training seeds", &crate::train::TRAINING_SEEDS))]
     seeds: Option<usize>,
+    /// Run every evaluation (but delta accumulation's) with temporal
+    /// ensembling of decay D instead of the paper's 4-of-16 re-planning: a
+    /// departure from the paper's protocol, to measure what the execution
+    /// does to the claims. Default `off`.
+    #[arg(long, value_name = "D|off", value_parser = crate::eval::parse_ensemble_decay)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ensemble_decay: Option<crate::eval::Ensemble>,
     /// Base seed of everything.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -100,6 +107,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         crate::flags::check("--seeds", &crate::train::TRAINING_SEEDS, s)?;
         preset.seeds = s;
     }
+    preset.ensemble_decay = args.ensemble_decay.and_then(|e| e.0);
     for o in &args.only {
         if experiments::by_id(o).is_none() {
             usage!(

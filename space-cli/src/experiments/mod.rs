@@ -367,6 +367,7 @@ impl Runner {
             self.preset.rollouts
         };
         let mut s = rollout_setting(robot, unit, task, executor, rollouts, self.seed);
+        s.exec = self.preset.exec(executor);
         s.continuous = deploy.continuous;
         s.trace = deploy.trace;
         s.arm.config.control_rate_hz = deploy.rate_hz;

@@ -762,6 +762,7 @@ fn every_rollout_condition_deploys_on_the_one_shared_configuration() {
             );
             assert_eq!(s.executor, executor, "{what}");
             assert_eq!(s.exec, ExecParams::default(), "{what}");
+            assert_eq!(s.exec, r.preset().exec(executor), "{what}");
             assert_eq!(s.calib, ValidCalibParams::default(), "{what}");
             assert_eq!(s.adapter, ValidAdapterParams::default(), "{what}");
             assert!(s.faults.is_empty(), "{what}");
@@ -772,4 +773,47 @@ fn every_rollout_condition_deploys_on_the_one_shared_configuration() {
         }
     }
     assert!(n > 30, "{n} rollout conditions");
+}
+
+/// `space reproduce --ensemble-decay D` changes how every evaluation runs
+/// its chunks, and nothing else: delta accumulation keeps the paper's 4 of
+/// 16 (its targets are anchored at each chunk's start).
+#[test]
+fn an_ensembling_preset_ensembles_every_executor_but_accumulation() {
+    use crate::engine::ExecutorKind;
+    let dir = tempfile::tempdir().unwrap();
+    let plain = Runner::new(dir.path(), Preset::quick(), 3, Some(1)).unwrap();
+    let preset = Preset {
+        ensemble_decay: Some(0.01),
+        ..Preset::quick()
+    };
+    let ens = Runner::new(dir.path(), preset, 3, Some(1)).unwrap();
+    let (mut accumulate, mut other) = (0, 0);
+    for e in &TABLE {
+        for c in e.conditions {
+            let How::Rollouts { executor, .. } = c.how else {
+                continue;
+            };
+            let (a, b) = (
+                plain.setting(c, TaskKind::PnpBox).unwrap(),
+                ens.setting(c, TaskKind::PnpBox).unwrap(),
+            );
+            let expected = if executor == ExecutorKind::Accumulate {
+                accumulate += 1;
+                None
+            } else {
+                other += 1;
+                Some(0.01)
+            };
+            assert_eq!(b.exec.ensemble_decay, expected, "{}: {}", e.id, c.id);
+            assert_eq!(b.exec.execute, a.exec.execute);
+            let mut b = serde_json::to_value(&b).unwrap();
+            b["exec"] = serde_json::to_value(a.exec).unwrap();
+            assert_eq!(b, serde_json::to_value(&a).unwrap(), "{}: {}", e.id, c.id);
+        }
+    }
+    assert!(
+        accumulate >= 1 && other >= 20,
+        "{accumulate} accumulation, {other} other conditions"
+    );
 }
