@@ -21,17 +21,9 @@ import time
 
 import torch
 
-
-def make_net():
-    return torch.nn.Sequential(
-        torch.nn.Linear(32, 256),
-        torch.nn.ReLU(),
-        torch.nn.Linear(256, 256),
-        torch.nn.ReLU(),
-        torch.nn.Linear(256, 256),
-        torch.nn.ReLU(),
-        torch.nn.Linear(256, 112),
-    )
+# The same network as the training anchor (this folder is on sys.path when
+# the script runs as `python bench/torch_infer.py`).
+from torch_mlp import make_net
 
 
 def timed(call, seconds, repeats):
