@@ -400,7 +400,8 @@ def main():
     )
     lines.append("")
     lines.append(f"- Date: {mach['date']}")
-    lines.append(f"- Machine: {mach['cpu']}, {mach['cpus']} CPUs, {mach['mem']} memory")
+    detail = f" ({mach['cpu_detail']})" if mach.get("cpu_detail") else ""
+    lines.append(f"- Machine: {mach['cpu']}{detail}, {mach['cpus']} CPUs, {mach['mem']} memory")
     lines.append(f"- Load: start `{load0}`; end `{load1}`")
     lines.append(f"- Rust: {mach['rustc']}; tree {mach['git']}")
     lines.append(

@@ -4,8 +4,12 @@
 //! `bash bench/anchors.sh` runs it beside PyTorch's batch-1 `no_grad`
 //! forward pass of the same network (`bench/torch_infer.py`) and puts both in
 //! BENCHMARKS.md. The 672 KiB of `f32` weights are read once per call, so the
-//! figure is set by where they stream from: on the project's 2-core AMD EPYC
-//! (Zen 3, 512 KiB of L2 per core) they do not fit in L2 and come from L3.
+//! figure is set by where they stream from: on a 2-core AMD EPYC Zen 3
+//! (512 KiB of L2 per core) they do not fit in L2 and come from L3; on a
+//! Zen 5 (1 MiB of L2 per core, AVX-512) they fit, and the call is bound by
+//! L2 bandwidth: a 512-bit version of the GEMV (the same bits, with 64-byte
+//! aligned weights) was tried there on 2026-12-24 and measured no faster
+//! than the 256-bit kernel in alternating runs, so it was not kept.
 //!
 //! Two more cases bound it: `gemv_256x256_l2_resident` is one 256 → 256
 //! linear layer (256 KiB of weights, which stay in L2) through the same
