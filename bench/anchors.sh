@@ -172,11 +172,13 @@ uptime >"$WORK/results/load-end.txt"
 # --- the report -------------------------------------------------------------
 {
     echo "date=$(date -u +%Y-%m-%dT%H:%M:%SZ)"
-    echo "cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)"
+    cpu_info=$(lscpu)
+    field() { sed -n "s/^$1: *//p" <<<"$cpu_info" | head -1; }
+    echo "cpu=$(field 'Model name')"
     # "AMD EPYC" alone does not tell Zen 3 from Zen 5: family, model, L2 and
     # the widest SIMD the CPU offers (what our and the anchors' kernels pick).
     simd=$(grep -qw avx512f /proc/cpuinfo && echo AVX-512 || { grep -qw avx2 /proc/cpuinfo && echo AVX2 || echo "no AVX2"; })
-    echo "cpu_detail=family $(lscpu | sed -n 's/^CPU family: *//p' | head -1) model $(lscpu | sed -n 's/^Model: *//p' | head -1), L2 $(lscpu | sed -n 's/^L2 cache: *//p' | head -1), $simd"
+    echo "cpu_detail=family $(field 'CPU family') model $(field 'Model'), L2 $(field 'L2 cache'), $simd"
     echo "cpus=$(nproc)"
     echo "mem=$(free -g | awk '/^Mem:/{print $2" GiB"}')"
     echo "rustc=$(rustc -V)"
