@@ -11,8 +11,8 @@
 pub(crate) enum Exec {
     /// One after another on the calling thread.
     Serial,
-    /// On the trainer's own pool.
-    Own(rayon::ThreadPool),
+    /// On the trainer's own pool (shared with [`Exec::enter`]'s callers).
+    Own(std::sync::Arc<rayon::ThreadPool>),
     /// As tasks of the rayon pool the caller runs in (the global pool
     /// outside any), so that several trainers share its threads.
     Caller,
@@ -26,6 +26,30 @@ impl Exec {
             Exec::Serial => op(false),
             Exec::Own(pool) => pool.install(|| op(true)),
             Exec::Caller => op(true),
+        }
+    }
+
+    /// Runs `op` on a worker of the trainer's own pool, if it has one, so
+    /// that every [`Exec::run`] inside it starts its loops from within the
+    /// pool (no hand-over from an outside thread and back per loop). With
+    /// no own pool it runs `op` here. Only where the work is: the arithmetic
+    /// is the same either way.
+    pub(crate) fn enter<T: Send, R: Send>(
+        pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+        target: &mut T,
+        op: impl FnOnce(&mut T) -> R + Send,
+    ) -> R {
+        match pool {
+            Some(pool) => pool.install(|| op(target)),
+            None => op(target),
+        }
+    }
+
+    /// The own pool, if any (a shared handle for [`Exec::enter`]).
+    pub(crate) fn own_pool(&self) -> Option<std::sync::Arc<rayon::ThreadPool>> {
+        match self {
+            Exec::Own(pool) => Some(pool.clone()),
+            _ => None,
         }
     }
 

@@ -150,6 +150,13 @@ impl AdamState {
         let step_size = (lr / bc1) as f32;
         let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
         let (b1, b2, eps) = (cfg.beta1 as f32, cfg.beta2 as f32, cfg.eps as f32);
+        // One piece of work per tensor, or per CHUNK of a tensor longer
+        // than CHUNK, all run in one parallel pass: the same pieces as one
+        // tensor at a time, so the same bits.
+        let mut pieces = Vec::with_capacity(tensors.len() + params.len() / CHUNK);
+        let (mut p_rest, mut m_rest, mut v_rest, mut g_rest) =
+            (params, &mut self.m[..], &mut self.v[..], grad);
+        let mut at = 0;
         for ti in tensors {
             let r = ti.range();
             let wd = if ti.decay {
@@ -171,26 +178,39 @@ impl AdamState {
                 decoupled,
                 step_size,
             };
-            let kernel =
-                |p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32]| k.apply(p, m, v, g);
-            let (p, m, v, g) = (
-                &mut params[r.clone()],
-                &mut self.m[r.clone()],
-                &mut self.v[r.clone()],
-                &grad[r],
-            );
-            if exec.is_parallel() && p.len() > CHUNK {
-                exec.run(|_| {
-                    p.par_chunks_mut(CHUNK)
-                        .zip(m.par_chunks_mut(CHUNK))
-                        .zip(v.par_chunks_mut(CHUNK))
-                        .zip(g.par_chunks(CHUNK))
-                        .for_each(|(((p, m), v), g)| kernel(p, m, v, g))
-                })
+            // Tensors are laid out in order; skip any gap before this one.
+            let skip = r.start - at;
+            let piece = if exec.is_parallel() && r.len() > CHUNK {
+                CHUNK
             } else {
-                kernel(p, m, v, g)
+                r.len()
+            };
+            let mut left = r.len();
+            let mut first = true;
+            while left > 0 {
+                let n = piece.min(left);
+                let off = if first { skip } else { 0 };
+                first = false;
+                let (p, pr) = std::mem::take(&mut p_rest)[off..].split_at_mut(n);
+                let (m, mr) = std::mem::take(&mut m_rest)[off..].split_at_mut(n);
+                let (v, vr) = std::mem::take(&mut v_rest)[off..].split_at_mut(n);
+                let (g, gr) = g_rest[off..].split_at(n);
+                (p_rest, m_rest, v_rest, g_rest) = (pr, mr, vr, gr);
+                pieces.push((k, p, m, v, g));
+                left -= n;
             }
+            at = r.end;
         }
+        let kernel = |(k, p, m, v, g): (AdamConsts, &mut [f32], &mut [f32], &mut [f32], &[f32])| {
+            k.apply(p, m, v, g)
+        };
+        exec.run(|par| {
+            if par {
+                pieces.into_par_iter().for_each(kernel)
+            } else {
+                pieces.into_iter().for_each(kernel)
+            }
+        })
     }
 }
 
@@ -265,7 +285,7 @@ unsafe fn chunk_sum_avx2(c: &[f32]) -> f64 {
     chunk_sum_body(c)
 }
 
-fn chunk_sum(c: &[f32]) -> f64 {
+pub(crate) fn chunk_sum(c: &[f32]) -> f64 {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") {
@@ -367,6 +387,70 @@ mod tests {
             pool.install(|| sum_squares(&x, &Exec::Caller)).to_bits(),
             bits
         );
-        assert_eq!(sum_squares(&x, &Exec::Own(pool)).to_bits(), bits);
+        assert_eq!(
+            sum_squares(&x, &Exec::Own(std::sync::Arc::new(pool))).to_bits(),
+            bits
+        );
+    }
+
+    /// Adam in one parallel pass over its pieces (whole short tensors,
+    /// CHUNKs of long ones) gives the serial update's bits, tail lanes
+    /// included, for AdamW with decay on some tensors only.
+    #[test]
+    fn parallel_adam_gives_the_serial_bits() {
+        let shapes = [
+            (vec![3 * CHUNK + 13], true),
+            (vec![77], false),
+            (vec![CHUNK], true),
+        ];
+        let mut offset = 0;
+        let tensors: Vec<TensorInfo> = shapes
+            .iter()
+            .enumerate()
+            .map(|(i, (shape, decay))| {
+                let t = TensorInfo {
+                    name: format!("t{i}"),
+                    shape: shape.clone(),
+                    offset,
+                    decay: *decay,
+                };
+                offset += t.len();
+                t
+            })
+            .collect();
+        let n = offset;
+        let cfg = OptimizerConfig {
+            kind: OptimizerKind::AdamW,
+            weight_decay: 0.05,
+            ..Default::default()
+        };
+        let grad: Vec<f32> = (0..n)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) * 1e-3)
+            .collect();
+        let run = |exec: &Exec| {
+            let mut st = AdamState::new(n);
+            let mut p: Vec<f32> = (0..n).map(|i| (i % 13) as f32 * 0.1).collect();
+            for step in 0..3 {
+                st.update(
+                    &cfg,
+                    &tensors,
+                    &mut p,
+                    &grad,
+                    0.5,
+                    1e-3 * (step + 1) as f64,
+                    exec,
+                );
+            }
+            let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            (bits(&p), bits(&st.m), bits(&st.v))
+        };
+        let serial = run(&Exec::Serial);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let own = run(&Exec::Own(std::sync::Arc::new(pool)));
+        assert!(serial == own, "parallel Adam changed the bits");
+        assert_ne!(serial.0[0], 0.0f32.to_bits());
     }
 }

@@ -418,5 +418,5 @@ fn build_exec(config: &TrainConfig) -> Result<Exec> {
         .num_threads(config.threads)
         .build()
         .map_err(|e| Error::invalid("threads", config.threads, format!("thread pool: {e}")))?;
-    Ok(Exec::Own(pool))
+    Ok(Exec::Own(std::sync::Arc::new(pool)))
 }

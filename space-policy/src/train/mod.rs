@@ -37,7 +37,7 @@ use crate::exec::Exec;
 use crate::features::{FeatureSpec, InputLayout};
 use crate::mlp::{Mlp, TensorInfo, Workspace};
 use crate::norm::Normalizer;
-use crate::optim::{sum_squares, AdamState, CHUNK};
+use crate::optim::{chunk_sum, sum_squares, AdamState, CHUNK};
 use crate::policy::{sigmoid, GripperHead, MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
 use crate::{Error, Result};
 
@@ -251,6 +251,11 @@ impl Trainer {
 
     /// One optimiser step on a freshly drawn balanced batch.
     pub fn train_step(&mut self) -> Result<StepStats> {
+        Exec::enter(self.exec.own_pool(), self, Self::step_in_place)
+    }
+
+    /// [`Trainer::train_step`], on whichever thread calls it.
+    fn step_in_place(&mut self) -> Result<StepStats> {
         let lr = self.config.optimizer.lr_at(self.step, self.total_steps());
         self.draw_batch();
         let h = self.config.horizon;
@@ -302,10 +307,14 @@ impl Trainer {
                 step: self.step,
             });
         }
-        // Sum the shard gradients into shard 0, in shard order.
+        // Sum the shard gradients into shard 0, in shard order, and take
+        // the squared norm of each summed chunk in the same pass (the chunk
+        // partials are added in order, as `sum_squares` does).
         let (first, rest) = self.shards.split_at_mut(1);
         let grad = &mut first[0].grad;
-        if !rest.is_empty() {
+        let grad_norm = if rest.is_empty() {
+            sum_squares(grad, &self.exec)
+        } else {
             let add = |(c, g): (usize, &mut [f32])| {
                 let lo = c * CHUNK;
                 let len = g.len();
@@ -314,17 +323,19 @@ impl Trainer {
                         *a += o;
                     }
                 }
+                chunk_sum(g)
             };
-            self.exec.run(|par| {
+            let partial: Vec<f64> = self.exec.run(|par| {
                 use rayon::prelude::*;
                 if par {
-                    grad.par_chunks_mut(CHUNK).enumerate().for_each(add)
+                    grad.par_chunks_mut(CHUNK).enumerate().map(add).collect()
                 } else {
-                    grad.chunks_mut(CHUNK).enumerate().for_each(add)
+                    grad.chunks_mut(CHUNK).enumerate().map(add).collect()
                 }
             });
+            partial.iter().sum::<f64>()
         }
-        let grad_norm = sum_squares(grad, &self.exec).sqrt();
+        .sqrt();
         if !grad_norm.is_finite() {
             return Err(Error::NonFinite {
                 what: "gradient norm",
@@ -460,6 +471,11 @@ impl Trainer {
     /// Run one epoch ([`Trainer::steps_per_epoch`] steps), then validate;
     /// appends to and returns the record.
     pub fn train_epoch(&mut self) -> Result<EpochRecord> {
+        Exec::enter(self.exec.own_pool(), self, Self::epoch_in_place)
+    }
+
+    /// [`Trainer::train_epoch`], on whichever thread calls it.
+    fn epoch_in_place(&mut self) -> Result<EpochRecord> {
         let start = Instant::now();
         let n = self.steps_per_epoch;
         let (mut loss, mut gn, mut lr) = (0.0, 0.0, 0.0);
