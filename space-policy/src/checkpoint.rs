@@ -159,7 +159,44 @@ pub(crate) fn to_safetensors(
         .collect::<Result<Vec<_>>>()?;
     let bytes =
         safetensors::serialize(views, Some(metadata)).map_err(|e| corrupt(path, e.to_string()))?;
+    let bytes = with_sorted_metadata(&bytes).map_err(|e| corrupt(path, e))?;
     Ok((bytes, fnv1a64(&all)))
+}
+
+/// The same safetensors file with its `__metadata__` entries in key order.
+/// `safetensors::serialize` writes them in a `HashMap`'s order, which
+/// changes from run to run, so two runs with the same seed would write the
+/// same tensors into files that differ; with the keys sorted the file's
+/// bytes are a function of its contents. The tensor entries (already
+/// sorted by `serialize`) and the data keep their order and offsets.
+fn with_sorted_metadata(bytes: &[u8]) -> std::result::Result<Vec<u8>, String> {
+    use serde_json::{Map, Value};
+    const N_LEN: usize = 8;
+    let short = || "shorter than its header length says".to_string();
+    let n = u64::from_le_bytes(bytes.get(..N_LEN).ok_or_else(short)?.try_into().unwrap());
+    let end = usize::try_from(n)
+        .ok()
+        .and_then(|n| n.checked_add(N_LEN))
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(short)?;
+    let mut header: Map<String, Value> =
+        serde_json::from_slice(&bytes[N_LEN..end]).map_err(|e| e.to_string())?;
+    let mut out = Map::new();
+    if let Some(Value::Object(md)) = header.remove("__metadata__") {
+        let sorted: std::collections::BTreeMap<String, Value> = md.into_iter().collect();
+        out.insert(
+            "__metadata__".into(),
+            Value::Object(sorted.into_iter().collect()),
+        );
+    }
+    out.extend(header);
+    let mut head = serde_json::to_vec(&out).map_err(|e| e.to_string())?;
+    head.resize(head.len().next_multiple_of(N_LEN), b' ');
+    let mut file = Vec::with_capacity(N_LEN + head.len() + bytes.len() - end);
+    file.extend_from_slice(&(head.len() as u64).to_le_bytes());
+    file.extend_from_slice(&head);
+    file.extend_from_slice(&bytes[end..]);
+    Ok(file)
 }
 
 /// Read one tensor of a parsed safetensors file, checking dtype and shape.

@@ -117,6 +117,33 @@ fn same_seed_and_threads_give_bit_identical_weights() {
     assert_ne!(a, e);
 }
 
+/// Same seed, same files: two trainings with one seed write byte-identical
+/// model files and trainer-state tensors (the safetensors header's
+/// metadata is in key order, not in a `HashMap`'s order of the run).
+#[test]
+fn same_seed_gives_byte_identical_model_files() {
+    let eps = toy(6, 15, 1, SourceKind::Robot, 0);
+    let dirs: Vec<_> = (0..4).map(|_| tempfile::tempdir().unwrap()).collect();
+    for dir in &dirs {
+        let mut tr =
+            Trainer::new(small_config(2, 3, 2), vec![Source::new("arm", eps.clone())]).unwrap();
+        tr.train().unwrap();
+        tr.policy().save(dir.path().join("model")).unwrap();
+        tr.save_checkpoint(dir.path().join("ckpt")).unwrap();
+    }
+    let read = |dir: &tempfile::TempDir, file: &str| std::fs::read(dir.path().join(file)).unwrap();
+    for file in [
+        "model/model.safetensors",
+        "model/model.json",
+        "ckpt/trainer.safetensors",
+    ] {
+        let first = read(&dirs[0], file);
+        for dir in &dirs[1..] {
+            assert!(read(dir, file) == first, "{file} differs between two runs");
+        }
+    }
+}
+
 /// The shard count fixes the arithmetic, not the cores that run it: a
 /// 2-shard trainer on its own 2-thread pool, on a 1-thread caller pool,
 /// and as one of three trainers sharing a 2-thread caller pool give the
