@@ -103,14 +103,16 @@ for round in 1 2 3; do
         >"$WORK/results/mujoco_$round.json" 2>"$WORK/logs/mujoco_$round.log"
 done
 
-# --- 2. training throughput: criterion then PyTorch ------------------------
+# --- 2. training throughput: criterion then PyTorch, three alternating rounds
 wait_quiet training
-log "train_throughput (criterion, ~40 s)"
-mark train
-cargo bench -p space-policy --bench train_throughput >"$WORK/logs/train_ours.log" 2>&1
-keep_criterion train_step
-log "PyTorch MLP anchor (~60 s)"
-"$PY" bench/torch_mlp.py >"$WORK/results/torch.json" 2>"$WORK/logs/torch.log"
+for round in 1 2 3; do
+    log "training round $round: train_throughput (criterion, ~40 s) then PyTorch (~60 s)"
+    mark "train_$round"
+    cargo bench -p space-policy --bench train_throughput >"$WORK/logs/train_ours_$round.log" 2>&1
+    mkdir -p "$WORK/criterion/train-$round"
+    cp -rp "$CRIT/train_step" "$WORK/criterion/train-$round/"
+    "$PY" bench/torch_mlp.py >"$WORK/results/torch_$round.json" 2>"$WORK/logs/torch_$round.log"
+done
 
 # --- 2b. inference: one observation -> one 16 x 7 chunk, then PyTorch --------
 wait_quiet inference

@@ -200,29 +200,54 @@ def main():
         )
     )
 
-    # 2. training
-    torch_res = load_json(os.path.join(res, "torch.json"))
-    tcases = {(c["batch"], c["threads"]): c for c in torch_res["cases"]}
-    per = []
-    for batch in (64, 256):
-        for threads in (1, 2):
-            ns = criterion_median_ns(work, f"train_step/batch{batch}/threads{threads}", "train")
-            ours_sps = batch / (ns * 1e-9)
-            pt = tcases[(batch, threads)]["samples_per_s_median"]
-            per.append((batch, threads, ours_sps, pt))
-            rows.append(
-                (
-                    f"BC training step, MLP 32→3×256→112, Adam, batch {batch}, "
-                    f"{threads} thread{'s' if threads > 1 else ''}: samples/s (higher is better)",
-                    f"{fmt_rate(ours_sps)} ({ns / 1e6:.2f} ms/step)",
-                    f"{fmt_rate(pt)} (PyTorch {torch_res['torch_version']})",
-                    f"{ours_sps / pt:.2f} ("
-                    + ("ours faster" if ours_sps > pt else "PyTorch faster")
-                    + ")",
-                    f"`{TRAIN_CMD}` (`train_step/batch{batch}/threads{threads}`, criterion "
-                    f"median) vs `{TORCH_CMD}`",
-                )
+    # 2. training: three alternating rounds (criterion, then PyTorch), as for physics
+    rounds = sorted(
+        int(m.group(1))
+        for m in (re.search(r"torch_(\d+)\.json$", p) for p in glob.glob(os.path.join(res, "torch_*.json")))
+        if m
+    )
+    if not rounds:
+        die("training results missing (results/torch_N.json)")
+    torch_runs = [load_json(os.path.join(res, f"torch_{r}.json")) for r in rounds]
+    torch_res = torch_runs[0]
+    cells = [(b, t) for b in (64, 256) for t in (1, 2)]
+    ours_runs = {c: [] for c in cells}
+    torch_cells = {c: [] for c in cells}
+    for r, tr in zip(rounds, torch_runs):
+        tc = {(c["batch"], c["threads"]): c for c in tr["cases"]}
+        for batch, threads in cells:
+            ns = criterion_median_ns(
+                work, f"train-{r}/train_step/batch{batch}/threads{threads}", f"train_{r}"
             )
+            ours_runs[(batch, threads)].append(batch / (ns * 1e-9))
+            torch_cells[(batch, threads)].append(tc[(batch, threads)]["samples_per_s_median"])
+    tcases = {c: {"samples_per_s_median": statistics.median(torch_cells[c])} for c in cells}
+    for batch, threads in cells:
+        ours_sps = statistics.median(ours_runs[(batch, threads)])
+        pt = tcases[(batch, threads)]["samples_per_s_median"]
+        rows.append(
+            (
+                f"BC training step, MLP 32→3×256→112, Adam, batch {batch}, "
+                f"{threads} thread{'s' if threads > 1 else ''}: samples/s (higher is better)",
+                f"{fmt_rate(ours_sps)} ({batch / ours_sps * 1e3:.2f} ms/step)",
+                f"{fmt_rate(pt)} (PyTorch {torch_res['torch_version']})",
+                f"{ours_sps / pt:.2f} ("
+                + ("ours faster" if ours_sps > pt else "PyTorch faster")
+                + ")",
+                f"`{TRAIN_CMD}` (`train_step/batch{batch}/threads{threads}`, criterion "
+                f"median) vs `{TORCH_CMD}`",
+            )
+        )
+    per_round = "; ".join(
+        f"batch {b}, {t} thread{'s' if t > 1 else ''}: ours "
+        + ", ".join(fmt_rate(x) for x in ours_runs[(b, t)])
+        + " vs PyTorch "
+        + ", ".join(fmt_rate(x) for x in torch_cells[(b, t)])
+        + " (ratios "
+        + ", ".join(f"{o / q:.2f}" for o, q in zip(ours_runs[(b, t)], torch_cells[(b, t)]))
+        + ")"
+        for b, t in cells
+    )
     contention = [
         f"batch {b}: {t2:.0f} samples/s on 2 threads vs {t1:.0f} on 1"
         for b in (64, 256)
@@ -237,7 +262,10 @@ def main():
         "squared errors over valid chunk entries / their count), a random batch gathered "
         "from 5000 pre-built samples each step, `torch.set_num_threads(1|2)`, 30 warm-up "
         "steps, median of three 3 s windows; CPU only (PyPI's wheel, no GPU on this machine). "
-        f"PyTorch's BLAS: {next((l.strip() for l in torch_res['torch_config_parallel'] if 'Math Kernel' in l or 'BLAS' in l), 'see torch.__config__')}."
+        f"PyTorch's BLAS: {next((l.strip() for l in torch_res['torch_config_parallel'] if 'Math Kernel' in l or 'BLAS' in l), 'see torch.__config__')}. "
+        f"{len(rounds)} alternating rounds (ours, PyTorch, ours, …), because this machine's "
+        "speed drifts by tens of per cent over minutes; the table gives the median of the "
+        f"per-round figures. Per round: {per_round}."
         + (
             " **PyTorch's 2-thread figures collapsed in this run** ("
             + "; ".join(contention)

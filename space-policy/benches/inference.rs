@@ -9,7 +9,15 @@
 //! Zen 5 (1 MiB of L2 per core, AVX-512) they fit, and the call is bound by
 //! L2 bandwidth: a 512-bit version of the GEMV (the same bits, with 64-byte
 //! aligned weights) was tried there on 2026-12-24 and measured no faster
-//! than the 256-bit kernel in alternating runs, so it was not kept.
+//! than the 256-bit kernel in alternating runs, so it was not kept. Nor
+//! was taking six rows per pass instead of four (twelve FMA chains instead
+//! of eight, each row's summation unchanged, so the same bits): on the same
+//! Zen 5 that evening, in three builds of it (indexed, an array of row
+//! iterators, rows written out), each alternating with the four-row build,
+//! the one-layer case took 3.3–9.6 µs against 2.5–3.6 µs and `act`
+//! 9.7–19.1 µs against 6.9–9.8 µs. The compiler did not keep the extra
+//! accumulators in registers; whether more chains would help in
+//! hand-written assembly is untested.
 //!
 //! Two more cases bound it: `gemv_256x256_l2_resident` is one 256 → 256
 //! linear layer (256 KiB of weights, which stay in L2) through the same
