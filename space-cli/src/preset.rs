@@ -145,7 +145,7 @@ impl Preset {
     /// ([`TrainConfig::threads`]), whatever the machine's core count or
     /// `--threads`: the shard count fixes the arithmetic, so a run gives the
     /// same bits on 1, 2 or 64 cores. Two, the count the committed runs
-    /// were made with.
+    /// were made with, and `space train`'s default.
     pub const TRAIN_SHARDS: usize = 2;
 
     /// The one training configuration of every experiment, for training
@@ -249,9 +249,10 @@ mod tests {
     }
 
     /// One training configuration serves every experiment: `quick` and
-    /// `full` train exactly as `space train --threads 2` does with no other
-    /// flag (only the seed differs), so the learner's measured base success
-    /// applies; the two shards make the bits the same on any core count.
+    /// `full` train exactly as `space train` does with no flag but the seed
+    /// (checked against the CLI in `train::tests`), so the learner's
+    /// measured base success applies; the two shards make the bits the same
+    /// on any core count.
     #[test]
     fn quick_and_full_train_with_the_learners_defaults() {
         for p in [Preset::quick(), Preset::full()] {

@@ -29,9 +29,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = TrainConfig::default().epochs,
           help = flags::help("Epochs", &TrainConfig::EPOCHS))]
     epochs: usize,
-    #[arg(long, default_value_t = 32, help = format!(
-        "Optimiser steps per epoch, so the training budget does not grow with the dataset \
-         (0 = one pass over the training samples; else range {})",
+    #[arg(long, default_value_t = 0, help = format!(
+        "Optimiser steps per epoch (0, the default, as `reproduce` trains: one pass over \
+         the training samples; else range {}, a budget that does not grow with the dataset)",
         TrainConfig::STEPS_PER_EPOCH))]
     steps_per_epoch: usize,
     #[arg(long, default_value_t = TrainConfig::default().batch_size,
@@ -56,10 +56,12 @@ pub struct TrainArgs {
     /// weighs as θ × lever arm of displacement (range (0, 10] m).
     #[arg(long, default_value_t = DEFAULT_LEVER_ARM)]
     lever_arm: f64,
-    #[arg(long, default_value_t = 1, help = flags::help(
-        "Worker threads (results are bit-identical for a given count; at most --batch)",
+    #[arg(long, help = flags::help(
+        "Shards each batch is cut into, one worker thread each: the count fixes the \
+         arithmetic (the same weights on any number of cores); default: 2, as \
+         `reproduce` trains (--batch if smaller); at most --batch",
         &WORKER_THREADS))]
-    threads: usize,
+    threads: Option<usize>,
     /// Save the checkpoint (with the optimiser and sampler state) every this
     /// many epochs, so a killed run resumes where it stopped (0 = only at the
     /// end; any count).
@@ -186,13 +188,15 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("obs_noise", "--obs-noise"),
 ];
 
-/// Run `space train`.
-pub fn run(args: &TrainArgs) -> Result<()> {
-    let config = TrainConfig {
+/// The [`TrainConfig`] the flags give (not yet validated).
+fn train_config(args: &TrainArgs) -> TrainConfig {
+    TrainConfig {
         epochs: args.epochs,
         batch_size: args.batch,
         seed: args.seed,
-        threads: args.threads,
+        threads: args
+            .threads
+            .unwrap_or(crate::preset::Preset::TRAIN_SHARDS.min(args.batch.max(1))),
         obs_std_floor: args.obs_std_floor,
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         obs_noise: args.obs_noise,
@@ -203,7 +207,12 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             ActionScaleArg::PerChannel => space_policy::ActionScale::PerChannel,
         },
         ..Default::default()
-    };
+    }
+}
+
+/// Run `space train`.
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let config = train_config(args);
     config
         .validate()
         .map_err(|e| flags::usage(e, TRAIN_FLAGS))?;
@@ -219,11 +228,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         .first()
         .and_then(|s| s.episodes.first())
         .map(|e| e.meta.clone());
-    args.out.resolve(
-        "train",
-        args,
-        &["json", "threads", "restart", "checkpoint_every"],
-    )?;
+    args.out
+        .resolve("train", args, &["json", "restart", "checkpoint_every"])?;
     let model_dir = args.out.dir()?.join("model");
     let (mut trainer, resumed) = match resumable(&model_dir, &config, args.restart) {
         Some(()) => match Trainer::resume(&model_dir, sources.clone()) {
@@ -410,4 +416,34 @@ fn write_curves(path: &std::path::Path, history: &space_policy::History) -> Resu
         .collect();
     crate::plot::training_curves(path, "space train: loss per epoch", &train, &val, &success)
         .with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        train: TrainArgs,
+    }
+
+    /// One training configuration: `space train` with no flag but the seed
+    /// trains exactly as every `reproduce` experiment does (same shards,
+    /// so the same bits), and a batch smaller than the shard count gets
+    /// one shard per sample instead of an error.
+    #[test]
+    fn no_flags_train_as_reproduce_does() {
+        for seed in [0u64, 7] {
+            let cli = Cli::parse_from(["train", "--seed", &seed.to_string()]);
+            let want = crate::preset::Preset::quick().train_config(seed);
+            assert_eq!(train_config(&cli.train), want);
+            assert_eq!(crate::preset::Preset::full().train_config(seed), want);
+        }
+        let one = Cli::parse_from(["train", "--batch", "1"]);
+        assert_eq!(train_config(&one.train).threads, 1);
+        let three = Cli::parse_from(["train", "--threads", "3"]);
+        assert_eq!(train_config(&three.train).threads, 3);
+    }
 }
