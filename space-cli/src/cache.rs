@@ -67,11 +67,16 @@ pub fn dataset_key(config: &RecordConfig) -> RecordConfig {
     }
 }
 
-/// What a checkpoint's cache entry is keyed by: its sources and the
+/// What a checkpoint's cache entry is keyed by: its sources, the
 /// training configuration (its shard count, `threads`, included: training
-/// is bit-identical for a given count only).
+/// is bit-identical for a given count only) and the version of the rules
+/// that choose the network inputs ([`space_policy::features::INPUT_RULES`]).
 pub fn model_key(sources: &[SourceSpec], config: &TrainConfig) -> serde_json::Value {
-    serde_json::json!({ "sources": sources, "config": config })
+    serde_json::json!({
+        "sources": sources,
+        "config": config,
+        "input_rules": space_policy::features::INPUT_RULES,
+    })
 }
 
 /// Whether `cached` is the evaluation of `model` under `setting`.

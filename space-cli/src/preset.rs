@@ -15,7 +15,7 @@ use space_sim::tasks::TaskKind;
 pub struct TrainBudget {
     /// Training epochs.
     pub epochs: usize,
-    /// Optimiser steps per epoch (batches of 256).
+    /// Optimiser steps per epoch (batches of [`TrainConfig::default`]'s size).
     pub steps_per_epoch: usize,
 }
 

@@ -14,7 +14,7 @@ use serde::Serialize;
 use space_core::dataset::read_episodes;
 use space_core::range::WORKER_THREADS;
 use space_core::{ActionTarget, RangeSpec};
-use space_policy::{Source, TrainConfig, Trainer};
+use space_policy::{ModelConfig, OptimizerConfig, Source, TrainConfig, Trainer};
 use std::path::PathBuf;
 
 /// Options of `space train`.
@@ -49,6 +49,17 @@ pub struct TrainArgs {
     /// --lever-arm) or `per-channel` (z-scores, the trainer before 2026-12-17).
     #[arg(long, default_value = "physical")]
     action_scale: ActionScaleArg,
+    #[arg(long, value_delimiter = ',', default_values_t = ModelConfig::default().hidden,
+          help = flags::help(
+              "Hidden layer widths, comma-separated (e.g. 512,512,512; at most 16 layers)",
+              &TrainConfig::HIDDEN_WIDTH))]
+    hidden: Vec<usize>,
+    /// LayerNorm in every hidden layer.
+    #[arg(long)]
+    layer_norm: bool,
+    /// AdamW's weight decay on the linear layers' weights (finite, >= 0).
+    #[arg(long, default_value_t = OptimizerConfig::default().weight_decay)]
+    weight_decay: f64,
     #[arg(long, default_value_t = TrainConfig::default().obs_noise,
           help = flags::help("Std of the Gaussian noise added to the normalised network inputs of each training batch", &TrainConfig::OBS_NOISE))]
     obs_noise: f64,
@@ -186,6 +197,9 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("steps_per_epoch", "--steps-per-epoch"),
     ("action_scale.lever_arm", "--lever-arm"),
     ("obs_noise", "--obs-noise"),
+    ("model.hidden", "--hidden"),
+    ("model.hidden (layers)", "--hidden"),
+    ("weight_decay", "--weight-decay"),
 ];
 
 /// The [`TrainConfig`] the flags give (not yet validated).
@@ -200,6 +214,15 @@ fn train_config(args: &TrainArgs) -> TrainConfig {
         obs_std_floor: args.obs_std_floor,
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         obs_noise: args.obs_noise,
+        model: ModelConfig {
+            hidden: args.hidden.clone(),
+            layer_norm: args.layer_norm,
+            ..ModelConfig::default()
+        },
+        optimizer: OptimizerConfig {
+            weight_decay: args.weight_decay,
+            ..OptimizerConfig::default()
+        },
         action_scale: match args.action_scale {
             ActionScaleArg::Physical => space_policy::ActionScale::Physical {
                 lever_arm: args.lever_arm,
@@ -445,5 +468,18 @@ mod tests {
         assert_eq!(train_config(&one.train).threads, 1);
         let three = Cli::parse_from(["train", "--threads", "3"]);
         assert_eq!(train_config(&three.train).threads, 3);
+        let net = Cli::parse_from([
+            "train",
+            "--hidden",
+            "512,128",
+            "--layer-norm",
+            "--weight-decay",
+            "0.01",
+        ]);
+        let c = train_config(&net.train);
+        assert_eq!(c.model.hidden, [512, 128]);
+        assert!(c.model.layer_norm);
+        assert_eq!(c.optimizer.weight_decay, 0.01);
+        assert_eq!(c.optimizer.lr, OptimizerConfig::default().lr);
     }
 }

@@ -160,6 +160,7 @@ const SIZE_FLAGS: &[(&str, &str, Option<&str>)] = &[
     ("train", "--batch", Some("[1, 16384]")),
     ("train", "--steps-per-epoch", Some("[1, 100000]")),
     ("train", "--threads", Some("[1, 256]")),
+    ("train", "--hidden", Some("[1, 2048]")),
     ("train", "--val-every", Some("[0, 100000]")),
     ("train", "--val-rollouts", Some("[1, 10000]")),
     ("eval", "--rollouts", Some("[1, 10000]")),

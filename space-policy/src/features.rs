@@ -11,9 +11,10 @@
 //!
 //! Indices 0 … 8 ([`PROPRIO_RANGE`]) are the *absolute proprioception*: the
 //! features that "proprio masking" zeroes, with every task-observation copy
-//! of them (docs/conventions.md). The gripper width and the other
-//! task observations are never masked, so a masked policy still sees where
-//! objects are relative to its hand.
+//! of them and every absolute object or goal pose that, with its
+//! TCP-relative counterpart, gives the TCP pose (docs/conventions.md). The
+//! gripper width and the other task observations are never masked, so a
+//! masked policy still sees where objects are relative to its hand.
 //!
 //! The features are raw (un-normalised); the policy normalises them with the
 //! statistics stored in its checkpoint and then applies the mask.
@@ -32,8 +33,10 @@
 //! - a feature constant over the training set (std ≤ [`CONSTANT_STD`], e.g. the
 //!   one-hot task id of a single-task dataset) is left out;
 //! - proprio masking zeroes every network input that carries the absolute TCP
-//!   pose ([`FeatureSpec::absolute_tcp`]: features 0–8 and any task
-//!   observation named as a TCP pose), so no copy leaks it;
+//!   pose ([`FeatureSpec::absolute_tcp`]: features 0–8, any task
+//!   observation named as a TCP pose, and the absolute object and goal poses
+//!   observed beside their TCP-relative ones, from which the TCP pose
+//!   follows), so no copy leaks it;
 //! - the last tick's achieved motion (task observations `tcp.delta.*`,
 //!   [`motion_channel`]) is scaled like the motion outputs: one scale for
 //!   its three linear entries, that scale over the lever arm for the
@@ -72,6 +75,14 @@ pub const FIXED_FEATURE_NAMES: [&str; TASK_OBS_START] = [
     "gripper_width",
 ];
 
+/// The version of the rules that choose a checkpoint's network inputs
+/// (which features are dropped, which proprio masking zeroes). It changes
+/// whenever those rules do, so that a cache keyed by the training
+/// configuration (`space reproduce`'s) does not reuse a checkpoint fitted
+/// under other rules. 2: since 2026-12-25 masking also zeroes the absolute
+/// object and goal poses ([`reveals_tcp_with_relative`]); 1: before.
+pub const INPUT_RULES: u32 = 2;
+
 /// Population std (in the feature's SI unit) at or below which a feature
 /// counts as constant over the training set and is left out of the network
 /// input.
@@ -107,6 +118,31 @@ pub fn fixed_alias(task_obs_name: &str) -> Option<usize> {
     match n {
         "gripper.width" | "gripper_width" => Some(GRIPPER_WIDTH_INDEX),
         _ => None,
+    }
+}
+
+/// Whether task observation `name` is an absolute (base-frame) pose entry
+/// of something other than the TCP (`<thing>.pos.{x,y,z}` or
+/// `<thing>.rot6d.{0..5}`) whose TCP-relative counterpart
+/// (`<thing>.rel.pos.*`, `<thing>.rel.rot6d.*`) is among `names` as well.
+/// The two together give the TCP pose (position: absolute − relative;
+/// rotation: `R_abs · R_relᵀ`), so proprio masking zeroes the absolute one
+/// and leaves the relative one, which is what a masked policy acts on.
+pub fn reveals_tcp_with_relative(name: &str, names: &[String]) -> bool {
+    let Some((thing, rest)) = name.split_once('.') else {
+        return false;
+    };
+    if thing == "tcp" || fixed_alias(name).is_some() {
+        return false;
+    }
+    let entry_ok = match rest.split_once('.') {
+        Some(("pos", a)) => matches!(a, "x" | "y" | "z"),
+        Some(("rot6d", k)) => k.parse::<usize>().is_ok_and(|k| k < 6),
+        _ => false,
+    };
+    entry_ok && {
+        let relative = format!("{thing}.rel.{rest}");
+        names.contains(&relative)
     }
 }
 
@@ -277,18 +313,19 @@ impl FeatureSpec {
     }
 
     /// Whether each feature ([`FeatureSpec::names`] order) carries the
-    /// absolute TCP pose: features 0–8 ([`PROPRIO_RANGE`]) and every task
-    /// observation whose name [`fixed_alias`] maps into that range. Proprio
-    /// masking covers all of them.
+    /// absolute TCP pose, alone or together with another input: features
+    /// 0–8 ([`PROPRIO_RANGE`]), every task observation whose name
+    /// [`fixed_alias`] maps into that range, and every absolute object or
+    /// goal pose entry observed beside its TCP-relative counterpart
+    /// ([`reveals_tcp_with_relative`]). Proprio masking covers all of them.
     pub fn absolute_tcp(&self) -> Vec<bool> {
         PROPRIO_RANGE
             .map(|_| true)
             .chain([false])
-            .chain(
-                self.task_obs_names
-                    .iter()
-                    .map(|n| fixed_alias(n).is_some_and(|i| PROPRIO_RANGE.contains(&i))),
-            )
+            .chain(self.task_obs_names.iter().map(|n| {
+                fixed_alias(n).is_some_and(|i| PROPRIO_RANGE.contains(&i))
+                    || reveals_tcp_with_relative(n, &self.task_obs_names)
+            }))
             .collect()
     }
 
@@ -455,6 +492,27 @@ mod tests {
         let abs = sim.absolute_tcp();
         assert_eq!(abs.iter().filter(|a| **a).count(), 10);
         assert!(abs[10] && !abs[9] && !abs[11] && !abs[12]);
+        // an absolute object pose beside its relative one gives the TCP pose
+        let names: Vec<String> = [
+            "object.pos.x",
+            "object.rot6d.5",
+            "object.rel.pos.x",
+            "object.rel.rot6d.5",
+            "goal.pos.y",
+            "object.rot6d.6",
+            "tcp.delta.lin.x",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let reveals: Vec<bool> = names
+            .iter()
+            .map(|n| reveals_tcp_with_relative(n, &names))
+            .collect();
+        // goal.pos.y has no relative counterpart here; rot6d.6 is no entry
+        assert_eq!(reveals, [true, true, false, false, false, false, false]);
+        let abs = FeatureSpec::new(names).absolute_tcp();
+        assert_eq!(&abs[10..], &[true, true, false, false, false, false, false]);
         let all = InputLayout::all(&sim);
         assert_eq!(all.dim(), 13);
         all.validate(&sim).unwrap();

@@ -84,8 +84,12 @@ pub struct TrainConfig {
     pub optimizer: OptimizerConfig,
     /// Epochs. Default 100, range [`TrainConfig::EPOCHS`] = [1, 100000].
     pub epochs: usize,
-    /// Samples per batch. Default 256, range [`TrainConfig::BATCH_SIZE`] =
-    /// [1, 16384].
+    /// Samples per batch. Default 64 (256 until 2026-12-25; the sweep in
+    /// docs/learner.md: with the same passes over the data, four times the
+    /// optimiser steps lifted the command policies of `stack`, `sweep` and
+    /// `marker-to-cup` by 8–15 points and left the Δp policies within 4
+    /// points of where they were), range
+    /// [`TrainConfig::BATCH_SIZE`] = [1, 16384].
     pub batch_size: usize,
     /// Optimiser steps per epoch; `None` (default) = ⌈training samples /
     /// batch⌉; a set value in [`TrainConfig::STEPS_PER_EPOCH`] = [1, 100000].
@@ -147,7 +151,7 @@ impl Default for TrainConfig {
             model: ModelConfig::default(),
             optimizer: OptimizerConfig::default(),
             epochs: 100,
-            batch_size: 256,
+            batch_size: 64,
             steps_per_epoch: None,
             val_fraction: 0.1,
             seed: 0,

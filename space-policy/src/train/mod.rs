@@ -861,7 +861,10 @@ mod tests {
     }
 
     /// Move every step's absolute TCP pose, in `tcp_to_base` and in every
-    /// task-observation copy of it, leaving everything else alone.
+    /// task-observation copy of it, and the absolute object and goal poses
+    /// with it (the scene moved rigidly with the hand), so that every
+    /// TCP-relative observation stays what it was: a step of the same
+    /// situation seen from a robot whose hand is elsewhere.
     pub(crate) fn perturb_tcp(episodes: &mut [Episode]) {
         for ep in episodes {
             let names = ep.meta.task_obs_names.clone();
@@ -877,8 +880,40 @@ mod tests {
                         .unwrap()
                 })
                 .collect();
+            let find = |n: String| names.iter().position(|m| *m == n).unwrap();
+            let scene: Vec<(Vec<usize>, Vec<usize>)> = ["object", "goal"]
+                .iter()
+                .map(|thing| {
+                    (
+                        ["x", "y", "z"]
+                            .iter()
+                            .map(|a| find(format!("{thing}.pos.{a}")))
+                            .collect(),
+                        (0..6).map(|k| find(format!("{thing}.rot6d.{k}"))).collect(),
+                    )
+                })
+                .collect();
             for (t, s) in ep.steps.iter_mut().enumerate() {
                 let p = moved(&s.tcp_to_base, t);
+                // the rigid motion that takes the old hand to the new one
+                let shift = p.position - s.tcp_to_base.position;
+                let turn = p.rotation * s.tcp_to_base.rotation.inverse();
+                for (pos, rot) in &scene {
+                    for (&j, d) in pos.iter().zip(shift.iter()) {
+                        s.task_obs[j] += d;
+                    }
+                    for col in rot.chunks_exact(3) {
+                        let c = nalgebra::Vector3::new(
+                            s.task_obs[col[0]],
+                            s.task_obs[col[1]],
+                            s.task_obs[col[2]],
+                        );
+                        let c = turn * c;
+                        for (&j, v) in col.iter().zip(c.iter()) {
+                            s.task_obs[j] = *v;
+                        }
+                    }
+                }
                 for (i, &j) in pos.iter().enumerate() {
                     s.task_obs[j] = p.position[i];
                 }
@@ -987,9 +1022,29 @@ mod tests {
             .iter()
             .map(|&p| names[p].as_str())
             .collect();
+        // the absolute TCP pose, and the absolute object and goal poses
+        // that give it with their TCP-relative counterparts (the goal's
+        // roll and pitch entries are constant on this task and left out)
         assert_eq!(
-            masked,
-            crate::features::FIXED_FEATURE_NAMES[crate::features::PROPRIO_RANGE]
+            &masked[..9],
+            &crate::features::FIXED_FEATURE_NAMES[crate::features::PROPRIO_RANGE]
         );
+        for n in &masked[9..] {
+            let entry = n.strip_prefix("task/").unwrap_or(n);
+            assert!(
+                ["object.pos.", "object.rot6d.", "goal.pos.", "goal.rot6d."]
+                    .iter()
+                    .any(|p| entry.starts_with(p)),
+                "{n} masked"
+            );
+        }
+        for n in [
+            "task/object.pos.x",
+            "task/object.rot6d.0",
+            "task/goal.pos.y",
+        ] {
+            assert!(masked.contains(&n), "{n} not masked: {masked:?}");
+        }
+        assert!(!masked.iter().any(|n| n.contains(".rel.")), "{masked:?}");
     }
 }

@@ -40,9 +40,10 @@ use crate::{Error, Result};
 ///
 /// The relative positions are offsets in base axes (what a base-frame Δp
 /// policy acts along); the relative rotations are in the TCP frame.
-/// "Proprio masking" zeroes entries 0–8 ([`TaskObs::PROPRIO`]) only, so a
-/// masked policy still sees where the object and goal are relative to its
-/// hand. Object and goal poses are the simulator's true state; the TCP pose
+/// "Proprio masking" zeroes entries 0–8 ([`TaskObs::PROPRIO`]) and the
+/// absolute object and goal poses (10–18, 28–36: with the relative ones they
+/// give the TCP pose; `space-policy` finds them by name), so a masked policy
+/// still sees where the object and goal are relative to its hand. Object and goal poses are the simulator's true state; the TCP pose
 /// is the arm's measurement (with the unit's sensor noise).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[must_use]
