@@ -71,7 +71,20 @@ pub fn dataset_key(config: &RecordConfig) -> RecordConfig {
 /// training configuration (its shard count, `threads`, included: training
 /// is bit-identical for a given count only) and the version of the rules
 /// that choose the network inputs ([`space_policy::features::INPUT_RULES`]).
-pub fn model_key(sources: &[SourceSpec], config: &TrainConfig) -> serde_json::Value {
+/// A dataset inside the cache folder `cache_dir` is named by its path
+/// relative to it, so a cache that is moved or copied elsewhere still hits.
+pub fn model_key(
+    sources: &[SourceSpec],
+    config: &TrainConfig,
+    cache_dir: &Path,
+) -> serde_json::Value {
+    let sources: Vec<SourceSpec> = sources
+        .iter()
+        .map(|s| SourceSpec {
+            dataset: within(cache_dir, &s.dataset).to_path_buf(),
+            ..s.clone()
+        })
+        .collect();
     serde_json::json!({
         "sources": sources,
         "config": config,
@@ -79,9 +92,15 @@ pub fn model_key(sources: &[SourceSpec], config: &TrainConfig) -> serde_json::Va
     })
 }
 
-/// Whether `cached` is the evaluation of `model` under `setting`.
-fn eval_hit(cached: &CachedEval, model: &Path, setting: &EvalSetting) -> Result<bool> {
-    Ok(cached.model == model
+/// `path` relative to `dir` when it lies inside it, else `path`.
+fn within<'a>(dir: &Path, path: &'a Path) -> &'a Path {
+    path.strip_prefix(dir).unwrap_or(path)
+}
+
+/// Whether `cached` is the evaluation of `model` under `setting` (`model`
+/// named relative to the cache folder `dir` when inside it, as stored).
+fn eval_hit(cached: &CachedEval, dir: &Path, model: &Path, setting: &EvalSetting) -> Result<bool> {
+    Ok(cached.model == within(dir, model)
         && serde_json::to_value(&cached.outcome.setting)? == serde_json::to_value(setting)?)
 }
 
@@ -170,7 +189,7 @@ impl Cache {
         let dir = self.dir.join("models").join(format!("{key}-s{seed}"));
         let model = dir.join("model");
         let cfg_path = dir.join("config.json");
-        let key_json = model_key(sources, &config);
+        let key_json = model_key(sources, &config, &self.dir);
         if model.join("model.json").exists()
             && self.load_abs::<serde_json::Value>(&cfg_path).as_ref() == Some(&key_json)
         {
@@ -212,7 +231,7 @@ impl Cache {
     ) -> Result<EvalOutcome> {
         let name = format!("evals/{key}.json");
         if let Some(c) = self.load::<CachedEval>(&name) {
-            if eval_hit(&c, model, setting)? {
+            if eval_hit(&c, &self.dir, model, setting)? {
                 return Ok(c.outcome);
             }
         }
@@ -223,7 +242,7 @@ impl Cache {
         self.store(
             &name,
             &CachedEval {
-                model: model.to_path_buf(),
+                model: within(&self.dir, model).to_path_buf(),
                 outcome: outcome.clone(),
             },
         )?;
@@ -287,10 +306,40 @@ mod tests {
             epochs: cfg.epochs + 1,
             ..cfg.clone()
         };
-        assert_eq!(model_key(&a, &cfg), model_key(&a, &cfg.clone()));
-        assert_ne!(model_key(&a, &cfg), model_key(&b, &cfg));
-        assert_ne!(model_key(&a, &cfg), model_key(&c, &cfg));
-        assert_ne!(model_key(&a, &cfg), model_key(&a, &longer));
+        let key = |s: &[SourceSpec], c: &TrainConfig| model_key(s, c, Path::new("cache"));
+        assert_eq!(key(&a, &cfg), key(&a, &cfg.clone()));
+        assert_ne!(key(&a, &cfg), key(&b, &cfg));
+        assert_ne!(key(&a, &cfg), key(&c, &cfg));
+        assert_ne!(key(&a, &cfg), key(&a, &longer));
+    }
+
+    #[test]
+    fn a_moved_cache_keeps_its_model_keys() {
+        let cfg = TrainConfig::default();
+        let src = |root: &str| {
+            [SourceSpec::new(
+                &Path::new(root).join("cache/data/fr3-stack/episodes.mcap"),
+                ActionTarget::StateDelta,
+                true,
+            )]
+        };
+        let (a, b) = (Path::new("/tmp/one/cache"), Path::new("/srv/two/cache"));
+        assert_eq!(
+            model_key(&src("/tmp/one"), &cfg, a),
+            model_key(&src("/srv/two"), &cfg, b)
+        );
+        // A dataset outside the cache keeps its whole path.
+        let outside = [SourceSpec::new(
+            Path::new("/data/fr3/episodes.mcap"),
+            ActionTarget::StateDelta,
+            false,
+        )];
+        let k = model_key(&outside, &cfg, a);
+        assert_eq!(k["sources"][0]["dataset"], "/data/fr3/episodes.mcap");
+        assert_ne!(
+            model_key(&src("/tmp/one"), &cfg, a),
+            model_key(&src("/tmp/one"), &cfg, b)
+        );
     }
 
     #[test]
@@ -319,11 +368,21 @@ mod tests {
             model: "m/a".into(),
             outcome,
         };
-        assert!(eval_hit(&cached, Path::new("m/a"), &setting).unwrap());
-        assert!(!eval_hit(&cached, Path::new("m/b"), &setting).unwrap());
+        let here = Path::new("/x/cache");
+        assert!(eval_hit(&cached, here, Path::new("m/a"), &setting).unwrap());
+        assert!(!eval_hit(&cached, here, Path::new("m/b"), &setting).unwrap());
         let mut other = setting.clone();
         other.rollouts += 1;
-        assert!(!eval_hit(&cached, Path::new("m/a"), &other).unwrap());
+        assert!(!eval_hit(&cached, here, Path::new("m/a"), &other).unwrap());
+        // A model inside the cache is named relative to it, wherever it lies.
+        assert!(eval_hit(&cached, here, Path::new("/x/cache/m/a"), &setting).unwrap());
+        assert!(eval_hit(
+            &cached,
+            Path::new("/y/cache"),
+            Path::new("/y/cache/m/a"),
+            &setting
+        )
+        .unwrap());
         // A hit is served from the file, without loading any checkpoint.
         cache.store("evals/k.json", &cached).unwrap();
         let pool = rayon::ThreadPoolBuilder::new()

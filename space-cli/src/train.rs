@@ -63,6 +63,11 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = TrainConfig::default().obs_noise,
           help = flags::help("Std of the Gaussian noise added to the normalised network inputs of each training batch", &TrainConfig::OBS_NOISE))]
     obs_noise: f64,
+    #[arg(long, default_value_t = TrainConfig::default().shift_augment,
+          help = flags::help("Half-width, m, of a uniform planar offset added to every absolute horizontal \
+                              position input of a training sample (the scene moved as a whole; relative \
+                              poses unchanged); 0: off", &TrainConfig::SHIFT_AUGMENT))]
+    shift_augment: f64,
     /// Lever arm of the physical action scale, m: a rotation error of θ rad
     /// weighs as θ × lever arm of displacement (range (0, 10] m).
     #[arg(long, default_value_t = DEFAULT_LEVER_ARM)]
@@ -197,6 +202,7 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("steps_per_epoch", "--steps-per-epoch"),
     ("action_scale.lever_arm", "--lever-arm"),
     ("obs_noise", "--obs-noise"),
+    ("shift_augment", "--shift-augment"),
     ("model.hidden", "--hidden"),
     ("model.hidden (layers)", "--hidden"),
     ("weight_decay", "--weight-decay"),
@@ -214,6 +220,7 @@ fn train_config(args: &TrainArgs) -> TrainConfig {
         obs_std_floor: args.obs_std_floor,
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         obs_noise: args.obs_noise,
+        shift_augment: args.shift_augment,
         model: ModelConfig {
             hidden: args.hidden.clone(),
             layer_norm: args.layer_norm,
@@ -475,11 +482,14 @@ mod tests {
             "--layer-norm",
             "--weight-decay",
             "0.01",
+            "--shift-augment",
+            "0.03",
         ]);
         let c = train_config(&net.train);
         assert_eq!(c.model.hidden, [512, 128]);
         assert!(c.model.layer_norm);
         assert_eq!(c.optimizer.weight_decay, 0.01);
+        assert_eq!(c.shift_augment, 0.03);
         assert_eq!(c.optimizer.lr, OptimizerConfig::default().lr);
     }
 }

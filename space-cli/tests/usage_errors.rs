@@ -188,6 +188,8 @@ const VALUE_FLAGS: &[(&str, &str, &str)] = &[
     ("record", "--fleet-spread", "[0, 1]"),
     ("demo", "--alpha", "(0, 2]"),
     ("demo", "--sag-mm", "[-20, 20] mm"),
+    ("train", "--obs-noise", "[0, 1]"),
+    ("train", "--shift-augment", "[0, 0.2]"),
 ];
 
 #[test]

@@ -146,6 +146,29 @@ pub fn reveals_tcp_with_relative(name: &str, names: &[String]) -> bool {
     }
 }
 
+/// The horizontal axis (0 = x, 1 = y) of a feature ([`FeatureSpec::names`]
+/// spelling) that is an absolute, base-frame position: the TCP's fixed
+/// `tcp_pos_x`/`tcp_pos_y`, or a task observation `task/<thing>.pos.x|y`
+/// (the TCP's own included); `None` for everything else, the TCP-relative
+/// poses (`<thing>.rel.pos.*`) among them. These are what
+/// [`TrainConfig::shift_augment`](crate::TrainConfig::shift_augment) moves.
+pub fn planar_axis(feature_name: &str) -> Option<usize> {
+    let axis = |a: &str| match a {
+        "x" => Some(0),
+        "y" => Some(1),
+        _ => None,
+    };
+    if let Some(a) = feature_name.strip_prefix("tcp_pos_") {
+        return axis(a);
+    }
+    let task = feature_name.strip_prefix("task/")?;
+    let (thing, rest) = task.split_once('.')?;
+    if thing.is_empty() {
+        return None;
+    }
+    axis(rest.strip_prefix("pos.")?)
+}
+
 /// Task-observation names that carry a motion per control tick in the
 /// Δp's own units (the simulator's last delta, `tcp.delta.lin.{x,y,z}` in m
 /// and `tcp.delta.ang.{x,y,z}` in rad): the motion channel they carry
@@ -441,6 +464,31 @@ impl AsRef<[f32]> for Observation {
 mod tests {
     use super::*;
     use nalgebra::{UnitQuaternion, Vector3};
+
+    #[test]
+    fn planar_axis_finds_the_absolute_horizontal_positions_only() {
+        let cases = [
+            ("tcp_pos_x", Some(0)),
+            ("tcp_pos_y", Some(1)),
+            ("tcp_pos_z", None),
+            ("tcp_rot6d_0", None),
+            ("gripper_width", None),
+            ("task/tcp.pos.x", Some(0)),
+            ("task/object.pos.x", Some(0)),
+            ("task/object.pos.y", Some(1)),
+            ("task/goal.pos.y", Some(1)),
+            ("task/object.pos.z", None),
+            ("task/object.rel.pos.x", None),
+            ("task/goal.rel.pos.y", None),
+            ("task/object.rot6d.0", None),
+            ("task/tcp.delta.lin.x", None),
+            ("task/.pos.x", None),
+            ("object.pos.x", None),
+        ];
+        for (name, want) in cases {
+            assert_eq!(planar_axis(name), want, "{name}");
+        }
+    }
 
     #[test]
     fn layout_and_names() {

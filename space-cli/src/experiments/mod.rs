@@ -824,23 +824,29 @@ pub(crate) fn command(data: &Path, mask: bool) -> SourceSpec {
     SourceSpec::new(data, ActionTarget::Command, mask)
 }
 
-/// The proprio masking of every training source recorded on another
-/// embodiment than the FR3 the experiments deploy on (the UR5 data of
-/// `cotrain` and `zero-shot`, the hand-held data of `hand`), whichever
-/// policy it trains and wherever that policy runs (the in-domain controls
-/// on the UR5 included): masked, since the absolute TCP pose (in the
-/// recording robot's base frame, over its own workspace) would otherwise
-/// tell the policy which embodiment it is on. The one place this is set.
+/// The proprio masking of every source of a policy that meets more than
+/// one embodiment: trained on data of another embodiment than the FR3 it
+/// deploys on (the UR5 data of `zero-shot`, the in-domain controls on the
+/// UR5 included), or on a mixture of embodiments (every source of the
+/// `cotrain` and `hand` policies, the FR3's own included): masked. The
+/// absolute TCP pose (and the absolute object and goal poses, which give
+/// it with their TCP-relative copies) would otherwise tell the policy which
+/// embodiment it is on; and in a mixture, masking one source only makes
+/// the zeros themselves that flag (measured in docs/experiments.md). A
+/// policy whose sources are all masked is masked at inference too, so it
+/// reads relative poses only. Single-embodiment policies (FR3-only,
+/// `unit`, `many-units` and the rest) stay unmasked. The one place this is
+/// set.
 pub(crate) const CROSS_EMBODIMENT_MASK: bool = true;
 
-/// Δp labels from `data` recorded on another embodiment, masked as
-/// [`CROSS_EMBODIMENT_MASK`].
+/// Δp labels from `data`, a source of a policy that meets more than one
+/// embodiment, masked as [`CROSS_EMBODIMENT_MASK`].
 pub(crate) fn cross_delta(data: &Path) -> SourceSpec {
     delta(data, CROSS_EMBODIMENT_MASK)
 }
 
-/// Command labels from `data` recorded on another robot, masked as
-/// [`CROSS_EMBODIMENT_MASK`].
+/// Command labels from `data`, a source of a policy that meets more than
+/// one embodiment, masked as [`CROSS_EMBODIMENT_MASK`].
 pub(crate) fn cross_command(data: &Path) -> SourceSpec {
     command(data, CROSS_EMBODIMENT_MASK)
 }

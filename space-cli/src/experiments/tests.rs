@@ -678,14 +678,44 @@ fn every_cross_robot_row_has_its_in_domain_control_on_the_ur5() {
 }
 
 #[test]
-fn every_cross_embodiment_source_is_masked_the_same_way() {
-    let p = Path::new("data.mcap");
-    // Masked: the absolute TCP pose is an embodiment flag.
+fn every_policy_that_meets_another_embodiment_reads_relative_poses_only() {
+    use super::transfer::{cotrain_plan, hand_plan, zero_shot_plan};
+    let (fr3, ur5, hand) = (
+        Path::new("fr3.mcap"),
+        Path::new("ur5.mcap"),
+        Path::new("hand.mcap"),
+    );
     const { assert!(CROSS_EMBODIMENT_MASK) };
-    assert_eq!(cross_delta(p).mask, CROSS_EMBODIMENT_MASK);
-    assert_eq!(cross_command(p).mask, CROSS_EMBODIMENT_MASK);
-    assert_eq!(cross_delta(p).target, ActionTarget::StateDelta);
-    assert_eq!(cross_command(p).target, ActionTarget::Command);
+    let plans = [
+        cotrain_plan("stack", fr3, ur5),
+        zero_shot_plan(ur5),
+        hand_plan(hand, fr3),
+    ];
+    let mut checked = 0;
+    for (what, name, sources) in plans.iter().flatten() {
+        let on_fr3_only = sources.iter().all(|s| s.dataset == fr3);
+        // A policy trained on the FR3 alone runs on the FR3: unmasked.
+        // Every other (another embodiment's data, or a mixture) is masked
+        // in every source, so it is masked at inference too.
+        let want = !on_fr3_only;
+        for s in sources {
+            assert_eq!(s.mask, want, "{name} ({what:?}): {}", s.dataset.display());
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 9);
+    // The mixtures hold both embodiments, the FR3's source masked as well.
+    let cotrain = &plans[0][0].2;
+    assert_eq!(cotrain.len(), 2);
+    assert!(cotrain
+        .iter()
+        .all(|s| s.mask && s.target == ActionTarget::StateDelta));
+    assert!(plans[0][1]
+        .2
+        .iter()
+        .all(|s| s.target == ActionTarget::Command));
+    assert_eq!(plans[0][2].0, Trained::Fr3Only);
+    assert!(!plans[0][2].2[0].mask);
 }
 
 #[test]

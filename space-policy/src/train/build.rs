@@ -107,6 +107,15 @@ impl Trainer {
         let mask_at_inference = config
             .mask_proprio_at_inference
             .unwrap_or(sources.iter().all(|s| s.proprio_mask));
+        let shift_columns = layout
+            .names(&spec)
+            .iter()
+            .zip(&obs_norm.std)
+            .enumerate()
+            .filter_map(|(c, (name, &std))| {
+                crate::features::planar_axis(name).map(|axis| (c, axis, 1.0 / std))
+            })
+            .collect();
         let mlp = build_network(&config, layout.dim())?;
         let tensors = mlp.tensors().to_vec();
         let adam = AdamState::new(mlp.num_params());
@@ -132,6 +141,7 @@ impl Trainer {
             config,
             spec,
             layout,
+            shift_columns,
             conv,
             target,
             mask_at_inference,

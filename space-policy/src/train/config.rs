@@ -142,6 +142,22 @@ pub struct TrainConfig {
     /// (chosen by the sweep in docs/learner.md: on `stack`, 0.1 beat 0 and
     /// 0.2); range [`TrainConfig::OBS_NOISE`] = [0, 1].
     pub obs_noise: f64,
+    /// Half-width, in m, of a uniform planar offset added to every absolute
+    /// horizontal position input of a training sample (the TCP's and every
+    /// object's and goal's `x` by one draw, their `y` by another), the
+    /// TCP-relative poses and the targets unchanged: the scene moved as a
+    /// whole across the table, the state-based counterpart of random-crop
+    /// augmentation of images. Inputs zeroed by proprio masking stay zero.
+    /// Default 0 (off; measured in docs/learner.md); range
+    /// [`TrainConfig::SHIFT_AUGMENT`] = [0, 0.2]. Left out of the
+    /// serialised configuration when 0, so configurations (and cache keys)
+    /// written before it existed read back the same.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub shift_augment: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for TrainConfig {
@@ -164,6 +180,7 @@ impl Default for TrainConfig {
             gripper_head: GripperHead::Classifier,
             action_scale: ActionScale::default(),
             obs_noise: 0.1,
+            shift_augment: 0.0,
         }
     }
 }
@@ -187,6 +204,8 @@ impl TrainConfig {
     pub const ACTION_STD_FLOOR: RangeSpec<f64> = RangeSpec::new(0.0, 1e-4).open_below();
     /// Valid input-noise standard deviations (normalised units).
     pub const OBS_NOISE: RangeSpec<f64> = RangeSpec::new(0.0, 1.0);
+    /// Valid planar-shift half-widths, m.
+    pub const SHIFT_AUGMENT: RangeSpec<f64> = RangeSpec::new(0.0, 0.2);
     /// Valid lever arms of [`ActionScale::Physical`], m.
     pub const LEVER_ARM: RangeSpec<f64> = RangeSpec::new(0.0, 10.0).open_below();
 
@@ -225,6 +244,7 @@ impl TrainConfig {
             ));
         }
         Self::OBS_NOISE.check("obs_noise", self.obs_noise)?;
+        Self::SHIFT_AUGMENT.check("shift_augment", self.shift_augment)?;
         if let ActionScale::Physical { lever_arm } = self.action_scale {
             Self::LEVER_ARM.check("action_scale.lever_arm", lever_arm)?;
         }

@@ -142,6 +142,9 @@ pub struct Trainer {
     config: TrainConfig,
     spec: FeatureSpec,
     layout: InputLayout,
+    /// The network-input columns [`TrainConfig::shift_augment`] moves: (column,
+    /// axis 0 = x / 1 = y, 1 / the column's normaliser std in 1/m).
+    shift_columns: Vec<(usize, usize, f32)>,
     conv: RotationConvention,
     target: ActionTarget,
     mask_at_inference: bool,
@@ -275,8 +278,11 @@ impl Trainer {
             let mlp = &self.mlp;
             let sets = &self.train;
             let batch = &self.batch;
-            let noise = (self.config.obs_noise > 0.0).then(|| InputNoise {
+            let augment = self.config.obs_noise > 0.0 || self.config.shift_augment > 0.0;
+            let noise = augment.then(|| InputNoise {
                 std: self.config.obs_noise as f32,
+                shift: self.config.shift_augment as f32,
+                shift_columns: &self.shift_columns,
                 seed: self.config.seed,
                 step: self.step,
                 masked_sources: &masked_sources,
@@ -587,6 +593,12 @@ pub(crate) fn bce_with_logit(z: f32, t: f32) -> (f32, f32) {
 /// how the batch is split across threads.
 struct InputNoise<'a> {
     std: f32,
+    /// [`TrainConfig::shift_augment`], m (0: none), drawn per row on a
+    /// stream of its own, so the Gaussian noise is the same bits with or
+    /// without it.
+    shift: f32,
+    /// The columns the shift moves (see [`Trainer`]'s `shift_columns`).
+    shift_columns: &'a [(usize, usize, f32)],
     seed: u64,
     step: u64,
     /// Per source: whether it is proprio-masked (its masked inputs stay zero).
@@ -606,13 +618,21 @@ impl InputNoise<'_> {
                 .wrapping_mul(0x9E37_79B9_7F4A_7C15)
                 .wrapping_add(self.step.wrapping_mul(0xD1B5_4A32_D192_ED03))
                 .wrapping_add((first_row + r) as u64);
+            if self.shift > 0.0 {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(key ^ SHIFT_SALT);
+                let offset: [f32; 2] =
+                    std::array::from_fn(|_| rng.random_range(-self.shift..=self.shift));
+                for &(c, axis, inv_std) in self.shift_columns {
+                    row[c] += offset[axis] * inv_std;
+                }
+            }
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(key ^ NOISE_SALT);
             let masked = self
                 .masked_sources
                 .get(s as usize)
                 .copied()
                 .unwrap_or(false);
-            let mut k = 0;
+            let mut k = if self.std > 0.0 { 0 } else { d };
             while k < d {
                 // Box–Muller: two standard normals per pair of uniforms.
                 let u1: f32 = rng.random::<f32>().max(f32::MIN_POSITIVE);
@@ -636,6 +656,8 @@ impl InputNoise<'_> {
 
 /// Salt of the input-noise streams (apart from the other seeded streams).
 const NOISE_SALT: u64 = 0x6E6F_6973_655F_7631;
+/// Salt of the planar-shift streams.
+const SHIFT_SALT: u64 = 0x7368_6966_745F_7631;
 
 /// Gather the rows of `idx`, run the forward pass, accumulate the masked
 /// loss into `shard.sse` and (if `backward`) the gradient into `shard.grad`:

@@ -14,6 +14,8 @@ use space_core::Pose;
 fn input_noise_spares_masked_inputs_and_draws_per_batch_row() {
     let noise = InputNoise {
         std: 0.1,
+        shift: 0.0,
+        shift_columns: &[],
         seed: 4,
         step: 17,
         masked_sources: &[false, true],
@@ -219,6 +221,110 @@ fn sample_episodes(dir: &str, n: usize) -> Vec<Episode> {
     let mut eps = read_episodes(&path).unwrap();
     eps.truncate(n);
     eps
+}
+
+/// The planar shift moves every absolute horizontal position input (the
+/// TCP's, the box's, the goal's) by one offset per axis and row, in metres
+/// within the configured half-width, and nothing else: the TCP-relative
+/// poses, heights and rotations keep their bits; a masked source's masked
+/// inputs stay zero; and the Gaussian noise is the same bits with or
+/// without the shift.
+#[test]
+fn the_planar_shift_moves_the_whole_scene_and_nothing_else() {
+    let fr3 = sample_episodes("fr3-pnp-box", 4);
+    let config = TrainConfig {
+        model: ModelConfig {
+            hidden: vec![16],
+            ..ModelConfig::default()
+        },
+        epochs: 1,
+        batch_size: 16,
+        shift_augment: 0.03,
+        ..TrainConfig::default()
+    };
+    let tr = Trainer::new(config, vec![Source::new("fr3", fr3)]).unwrap();
+    let names = tr.layout.names(&tr.spec);
+    let moved: Vec<&str> = tr
+        .shift_columns
+        .iter()
+        .map(|&(c, ..)| names[c].as_str())
+        .collect();
+    for want in [
+        "tcp_pos_x",
+        "tcp_pos_y",
+        "task/object.pos.x",
+        "task/object.pos.y",
+    ] {
+        assert!(moved.contains(&want), "{want} not in {moved:?}");
+    }
+    assert!(
+        moved
+            .iter()
+            .all(|n| !n.contains(".rel.") && !n.ends_with('z')),
+        "{moved:?}"
+    );
+    let d = tr.layout.dim();
+    let idx: Vec<(u32, u32)> = (0..50).map(|i| (i % 2, i)).collect();
+    let base: Vec<f32> = (0..idx.len() * d)
+        .map(|i| (i as f32 * 0.37).sin())
+        .collect();
+    let shifted_only = |shift: f32, std: f32| {
+        let mut x = base.clone();
+        InputNoise {
+            std,
+            shift,
+            shift_columns: &tr.shift_columns,
+            seed: 3,
+            step: 5,
+            masked_sources: &[false, true],
+            masked_columns: &tr.layout.masked,
+        }
+        .apply(&mut x, d, &idx, 0);
+        x
+    };
+    let x = shifted_only(0.03, 0.0);
+    let std = &tr.obs_norm.std;
+    let mut seen = [false; 2];
+    for (r, (row, b)) in x.chunks_exact(d).zip(base.chunks_exact(d)).enumerate() {
+        let masked_row = idx[r].0 == 1;
+        let mut offset = [None::<f32>; 2];
+        for c in 0..d {
+            if masked_row && tr.layout.masked.contains(&c) {
+                assert_eq!(row[c], 0.0, "row {r} {}", names[c]);
+                continue;
+            }
+            match tr.shift_columns.iter().find(|s| s.0 == c) {
+                Some(&(_, axis, _)) => {
+                    let metres = (row[c] - b[c]) * std[c];
+                    assert!(metres.abs() <= 0.03 + 1e-5, "{metres}");
+                    let o = *offset[axis].get_or_insert(metres);
+                    assert!(
+                        (metres - o).abs() < 1e-5,
+                        "{} moved {metres}, not {o}",
+                        names[c]
+                    );
+                    seen[axis] |= metres.abs() > 1e-3;
+                }
+                None => assert_eq!(row[c].to_bits(), b[c].to_bits(), "{}", names[c]),
+            }
+        }
+    }
+    assert_eq!(seen, [true, true]);
+    // The Gaussian noise draws the same numbers with the shift on or off.
+    let both = shifted_only(0.03, 0.1);
+    let noise = shifted_only(0.0, 0.1);
+    for (c, name) in names.iter().enumerate() {
+        if tr.shift_columns.iter().all(|s| s.0 != c) {
+            let column = |v: &[f32]| {
+                v.iter()
+                    .skip(c)
+                    .step_by(d)
+                    .map(|f| f.to_bits())
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(column(&both), column(&noise), "{name}");
+        }
+    }
 }
 
 /// Co-training FR3 (unmasked) with a masked UR5 source: every UR5
