@@ -213,6 +213,19 @@ pub(crate) fn perturb_tcp(episodes: &mut [Episode]) {
     }
 }
 
+/// One epoch of a 16-wide network on batches of 16: a trainer to inspect.
+fn tiny_config() -> TrainConfig {
+    TrainConfig {
+        model: ModelConfig {
+            hidden: vec![16],
+            ..ModelConfig::default()
+        },
+        epochs: 1,
+        batch_size: 16,
+        ..TrainConfig::default()
+    }
+}
+
 fn sample_episodes(dir: &str, n: usize) -> Vec<Episode> {
     let path = format!(
         "{}/../datasets-sample/{dir}/episodes.mcap",
@@ -233,14 +246,8 @@ fn sample_episodes(dir: &str, n: usize) -> Vec<Episode> {
 fn the_planar_shift_moves_the_whole_scene_and_nothing_else() {
     let fr3 = sample_episodes("fr3-pnp-box", 4);
     let config = TrainConfig {
-        model: ModelConfig {
-            hidden: vec![16],
-            ..ModelConfig::default()
-        },
-        epochs: 1,
-        batch_size: 16,
         shift_augment: 0.03,
-        ..TrainConfig::default()
+        ..tiny_config()
     };
     let tr = Trainer::new(config, vec![Source::new("fr3", fr3)]).unwrap();
     let names = tr.layout.names(&tr.spec);
@@ -337,15 +344,9 @@ fn masked_source_inputs_carry_no_absolute_tcp_pose() {
     let fr3 = sample_episodes("fr3-pnp-box", 4);
     let ur5 = sample_episodes("ur5-pnp-box", 4);
     let config = TrainConfig {
-        model: ModelConfig {
-            hidden: vec![16],
-            ..ModelConfig::default()
-        },
-        epochs: 1,
-        batch_size: 16,
         steps_per_epoch: Some(2),
         val_fraction: 0.25,
-        ..TrainConfig::default()
+        ..tiny_config()
     };
     let mut tr = Trainer::new(
         config,
