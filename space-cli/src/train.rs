@@ -68,6 +68,10 @@ pub struct TrainArgs {
                               position input of a training sample (the scene moved as a whole; relative \
                               poses unchanged); 0: off", &TrainConfig::SHIFT_AUGMENT))]
     shift_augment: f64,
+    #[arg(long, default_value_t = TrainConfig::default().dropout,
+          help = flags::help("Dropout probability after every hidden activation during training; 0: off",
+                             &TrainConfig::DROPOUT))]
+    dropout: f64,
     /// Lever arm of the physical action scale, m: a rotation error of θ rad
     /// weighs as θ × lever arm of displacement (range (0, 10] m).
     #[arg(long, default_value_t = DEFAULT_LEVER_ARM)]
@@ -203,6 +207,7 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("action_scale.lever_arm", "--lever-arm"),
     ("obs_noise", "--obs-noise"),
     ("shift_augment", "--shift-augment"),
+    ("dropout", "--dropout"),
     ("model.hidden", "--hidden"),
     ("model.hidden (layers)", "--hidden"),
     ("weight_decay", "--weight-decay"),
@@ -221,6 +226,7 @@ fn train_config(args: &TrainArgs) -> TrainConfig {
         steps_per_epoch: (args.steps_per_epoch > 0).then_some(args.steps_per_epoch),
         obs_noise: args.obs_noise,
         shift_augment: args.shift_augment,
+        dropout: args.dropout,
         model: ModelConfig {
             hidden: args.hidden.clone(),
             layer_norm: args.layer_norm,
@@ -484,12 +490,15 @@ mod tests {
             "0.01",
             "--shift-augment",
             "0.03",
+            "--dropout",
+            "0.1",
         ]);
         let c = train_config(&net.train);
         assert_eq!(c.model.hidden, [512, 128]);
         assert!(c.model.layer_norm);
         assert_eq!(c.optimizer.weight_decay, 0.01);
         assert_eq!(c.shift_augment, 0.03);
+        assert_eq!(c.dropout, 0.1);
         assert_eq!(c.optimizer.lr, OptimizerConfig::default().lr);
     }
 }

@@ -190,6 +190,7 @@ const VALUE_FLAGS: &[(&str, &str, &str)] = &[
     ("demo", "--sag-mm", "[-20, 20] mm"),
     ("train", "--obs-noise", "[0, 1]"),
     ("train", "--shift-augment", "[0, 0.2]"),
+    ("train", "--dropout", "[0, 0.9]"),
 ];
 
 #[test]

@@ -376,7 +376,24 @@ impl Mlp {
     /// keeping the intermediate values in `ws` for [`Mlp::backward`].
     /// Returns the outputs (`rows × output_dim`).
     pub(crate) fn forward<'w>(&self, x: &[f32], rows: usize, ws: &'w mut Workspace) -> &'w [f32] {
+        self.forward_train(x, rows, ws, None)
+    }
+
+    /// [`Mlp::forward`] with dropout after every hidden activation when
+    /// `dropout` is given: each hidden unit of each row is zeroed with
+    /// probability `p` and the kept ones are scaled by `1 / (1 − p)` (inverted
+    /// dropout, as PyTorch's `nn.Dropout` in training mode), so inference
+    /// needs no rescaling. The masks are kept for [`Mlp::backward`].
+    pub(crate) fn forward_train<'w>(
+        &self,
+        x: &[f32],
+        rows: usize,
+        ws: &'w mut Workspace,
+        dropout: Option<Dropout>,
+    ) -> &'w [f32] {
         ws.ensure(self, rows);
+        let dropout = dropout.filter(|d| d.threshold() > 0);
+        ws.dropout = dropout.is_some();
         let p = &self.params;
         let act = self.config.activation;
         for (i, h) in self.hidden.iter().enumerate() {
@@ -416,6 +433,17 @@ impl Mlp {
             }
             post.copy_from_slice(pre);
             activate(act, post);
+            if let Some(drop) = dropout {
+                let keep = &mut ws.keep[i];
+                if keep.len() < rows * l.n_out {
+                    keep.resize(rows * l.n_out, 0.0);
+                }
+                let keep = &mut keep[..rows * l.n_out];
+                drop.fill(keep, l.n_out, i);
+                for (v, k) in post.iter_mut().zip(keep.iter()) {
+                    *v *= k;
+                }
+            }
         }
         let l = self.out;
         let input: &[f32] = match self.hidden.len() {
@@ -460,8 +488,16 @@ impl Mlp {
             let l = h.lin;
             let n = l.n_out;
             let d = &mut ws.da[..rows * n];
-            // through the activation
-            activation_backward(act, &ws.pre[i][..rows * n], &ws.post[i][..rows * n], d);
+            // through the dropout mask, then the activation (whose
+            // derivative is then taken from the pre-activation alone, since
+            // `post` holds the dropped values)
+            if ws.dropout {
+                for (g, k) in d.iter_mut().zip(&ws.keep[i][..rows * n]) {
+                    *g *= k;
+                }
+            }
+            let post = (!ws.dropout).then(|| &ws.post[i][..rows * n]);
+            activation_backward(act, &ws.pre[i][..rows * n], post, d);
             if let Some((g, b)) = h.norm {
                 let gamma = &p[g..g + n];
                 let xhat = &ws.xhat[i][..rows * n];
@@ -541,6 +577,59 @@ pub(crate) struct Workspace {
     out: Vec<f32>,
     da: Vec<f32>,
     db: Vec<f32>,
+    /// Per hidden layer: the dropout scale of each unit of the last
+    /// [`Mlp::forward_train`] (0 or `1 / (1 − p)`), grown on first use.
+    keep: Vec<Vec<f32>>,
+    /// Whether the last forward pass applied dropout.
+    dropout: bool,
+}
+
+/// Dropout of one training batch (see [`Mlp::forward_train`]). The mask of
+/// unit `j` of hidden layer `i` in batch row `r` is a hash of (`key`,
+/// `first_row + r`, `i`, `j`): the same bits however the batch is split
+/// across threads, and no RNG state to carry.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Dropout {
+    /// Drop probability, in [0, 1).
+    pub(crate) p: f32,
+    /// Seed of the batch (derived from the training seed and step).
+    pub(crate) key: u64,
+    /// Batch row of the first row of this pass.
+    pub(crate) first_row: usize,
+}
+
+impl Dropout {
+    /// A unit is dropped when its 16-bit draw is below this.
+    fn threshold(&self) -> u32 {
+        (self.p.clamp(0.0, 1.0) * 65536.0).round().min(65535.0) as u32
+    }
+
+    /// Fill `keep` (rows × `width`) with the scales of layer `layer`.
+    fn fill(&self, keep: &mut [f32], width: usize, layer: usize) {
+        let th = self.threshold();
+        // the exact keep probability of a 16-bit draw, so E[scale] = 1
+        let scale = 65536.0 / (65536 - th) as f32;
+        for (r, row) in keep.chunks_exact_mut(width).enumerate() {
+            let row_key = splitmix64(
+                self.key ^ ((self.first_row + r) as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93),
+            ) ^ (layer as u64).wrapping_mul(0xA076_1D64_78BD_642F);
+            for (c, quad) in row.chunks_mut(4).enumerate() {
+                let bits = splitmix64(row_key.wrapping_add(c as u64));
+                for (lane, k) in quad.iter_mut().enumerate() {
+                    let u = ((bits >> (16 * lane)) & 0xFFFF) as u32;
+                    *k = if u < th { 0.0 } else { scale };
+                }
+            }
+        }
+    }
+}
+
+/// SplitMix64's output function: a well-mixed 64-bit hash of `x`.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 impl Workspace {
@@ -566,6 +655,7 @@ impl Workspace {
         let w = mlp.max_width();
         self.da = vec![0.0; rows * w];
         self.db = vec![0.0; rows * w];
+        self.keep = vec![Vec::new(); nh];
     }
 }
 
@@ -640,19 +730,28 @@ fn activate(act: Activation, x: &mut [f32]) {
     }
 }
 
-/// `d ← d ⊙ f'(pre)` (`post = f(pre)`).
-fn activation_backward(act: Activation, pre: &[f32], post: &[f32], d: &mut [f32]) {
+/// `d ← d ⊙ f'(pre)`; `post = f(pre)` when given (else recomputed where
+/// the derivative needs it).
+fn activation_backward(act: Activation, pre: &[f32], post: Option<&[f32]>, d: &mut [f32]) {
     match act {
         Activation::Relu => {
             for (g, p) in d.iter_mut().zip(pre) {
                 *g = if *p > 0.0 { *g } else { 0.0 };
             }
         }
-        Activation::Tanh => {
-            for (g, y) in d.iter_mut().zip(post) {
-                *g *= 1.0 - y * y;
+        Activation::Tanh => match post {
+            Some(post) => {
+                for (g, y) in d.iter_mut().zip(post) {
+                    *g *= 1.0 - y * y;
+                }
             }
-        }
+            None => {
+                for (g, &x) in d.iter_mut().zip(pre) {
+                    let y = fast_tanh(x);
+                    *g *= 1.0 - y * y;
+                }
+            }
+        },
         Activation::Gelu => {
             for (g, &x) in d.iter_mut().zip(pre) {
                 let t = fast_tanh(GELU_C * (x + GELU_A * x * x * x));
@@ -691,8 +790,20 @@ mod tests {
 
     /// Masked MSE of the network on `x` against `t` (f64 sum of squares).
     fn loss(mlp: &Mlp, x: &[f32], rows: usize, t: &[f32], mask: &[f32]) -> f64 {
+        loss_with(mlp, x, rows, t, mask, None)
+    }
+
+    /// [`loss`] with a dropout mask (the same mask on every call).
+    fn loss_with(
+        mlp: &Mlp,
+        x: &[f32],
+        rows: usize,
+        t: &[f32],
+        mask: &[f32],
+        dropout: Option<Dropout>,
+    ) -> f64 {
         let mut ws = Workspace::default();
-        let y = mlp.forward(x, rows, &mut ws);
+        let y = mlp.forward_train(x, rows, &mut ws, dropout);
         y.iter()
             .zip(t)
             .zip(mask)
@@ -701,6 +812,10 @@ mod tests {
     }
 
     fn grad_check(act: Activation, ln: bool, h: f32, seed: u64) {
+        grad_check_with(act, ln, h, seed, None)
+    }
+
+    fn grad_check_with(act: Activation, ln: bool, h: f32, seed: u64, dropout: Option<Dropout>) {
         let mut mlp = Mlp::new(cfg(act, ln), seed).unwrap();
         // Non-trivial LayerNorm affine parameters.
         if ln {
@@ -722,7 +837,7 @@ mod tests {
             .collect();
         // analytic
         let mut ws = Workspace::default();
-        let y = mlp.forward(&x, rows, &mut ws).to_vec();
+        let y = mlp.forward_train(&x, rows, &mut ws, dropout).to_vec();
         if act == Activation::Relu {
             // no pre-activation near the kink, or the finite difference is meaningless
             for p in ws.pre.iter() {
@@ -747,9 +862,9 @@ mod tests {
             for i in tensor.range() {
                 let orig = mlp.params()[i];
                 mlp.params_mut()[i] = orig + h;
-                let lp = loss(&mlp, &x, rows, &t, &mask);
+                let lp = loss_with(&mlp, &x, rows, &t, &mask, dropout);
                 mlp.params_mut()[i] = orig - h;
-                let lm = loss(&mlp, &x, rows, &t, &mask);
+                let lm = loss_with(&mlp, &x, rows, &t, &mask, dropout);
                 mlp.params_mut()[i] = orig;
                 let num = (lp - lm) / (2.0 * h as f64);
                 let ana = grad[i] as f64;
@@ -796,6 +911,111 @@ mod tests {
     fn gradient_check_layer_norm() {
         grad_check(Activation::Tanh, true, 1e-2, 3);
         grad_check(Activation::Gelu, true, 1e-2, 4);
+    }
+
+    #[test]
+    fn gradient_check_through_dropout() {
+        // p = 0.4 over 3 rows × (7 + 6) units drops some and keeps some of
+        // each layer (asserted), so both branches of the mask are checked
+        let drop = Dropout {
+            p: 0.4,
+            key: 11,
+            first_row: 5,
+        };
+        let mlp = Mlp::new(cfg(Activation::Tanh, false), 2).unwrap();
+        let mut ws = Workspace::default();
+        mlp.forward_train(&[0.1; 15], 3, &mut ws, Some(drop));
+        for keep in &ws.keep {
+            assert!(keep.contains(&0.0) && keep.iter().any(|&k| k > 1.0));
+        }
+        grad_check_with(Activation::Tanh, false, 1e-2, 2, Some(drop));
+        grad_check_with(Activation::Gelu, true, 3e-3, 4, Some(drop));
+        grad_check_with(Activation::Gelu, false, 1e-2, 4, Some(drop));
+    }
+
+    #[test]
+    fn dropout_drops_its_share_and_keeps_the_mean() {
+        let mut ws = Workspace::default();
+        let c = MlpConfig {
+            input_dim: 4,
+            hidden: vec![256, 256],
+            output_dim: 2,
+            activation: Activation::Relu,
+            layer_norm: false,
+        };
+        let mlp = Mlp::new(c, 0).unwrap();
+        let rows = 64;
+        let x = vec![0.5f32; rows * 4];
+        for p in [0.1f32, 0.25, 0.5] {
+            let drop = Dropout {
+                p,
+                key: 3,
+                first_row: 0,
+            };
+            mlp.forward_train(&x, rows, &mut ws, Some(drop));
+            for keep in &ws.keep {
+                let keep = &keep[..rows * 256];
+                let n = keep.len() as f64;
+                let dropped = keep.iter().filter(|&&k| k == 0.0).count() as f64 / n;
+                let mean = keep.iter().map(|&k| k as f64).sum::<f64>() / n;
+                // 16 384 Bernoulli draws: 5 standard deviations
+                let sd = (p as f64 * (1.0 - p as f64) / n).sqrt();
+                assert!(
+                    (dropped - p as f64).abs() < 5.0 * sd,
+                    "p {p}: dropped {dropped}"
+                );
+                assert!(
+                    (mean - 1.0).abs() < 5.0 * sd / (1.0 - p as f64),
+                    "p {p}: mean {mean}"
+                );
+            }
+        }
+        // p = 0 is the plain forward pass, bit for bit
+        let plain = mlp.forward(&x, rows, &mut ws).to_vec();
+        let zero = Dropout {
+            p: 0.0,
+            key: 3,
+            first_row: 0,
+        };
+        let y = mlp.forward_train(&x, rows, &mut ws, Some(zero)).to_vec();
+        assert!(plain
+            .iter()
+            .zip(&y)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+
+    #[test]
+    fn dropout_masks_do_not_depend_on_how_a_batch_is_split() {
+        let mlp = Mlp::new(cfg(Activation::Relu, false), 7).unwrap();
+        let x: Vec<f32> = (0..6 * 5).map(|i| (i % 7) as f32 * 0.2 - 0.5).collect();
+        let drop = |first_row| Dropout {
+            p: 0.3,
+            key: 99,
+            first_row,
+        };
+        let mut ws = Workspace::default();
+        let whole = mlp.forward_train(&x, 6, &mut ws, Some(drop(0))).to_vec();
+        let head = mlp
+            .forward_train(&x[..15], 3, &mut ws, Some(drop(0)))
+            .to_vec();
+        let tail = mlp
+            .forward_train(&x[15..], 3, &mut ws, Some(drop(3)))
+            .to_vec();
+        let split: Vec<f32> = head.into_iter().chain(tail).collect();
+        assert!(whole
+            .iter()
+            .zip(&split)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        // and another key draws another mask
+        let other = Dropout {
+            key: 100,
+            ..drop(0)
+        };
+        let y = mlp.forward_train(&x, 6, &mut ws, Some(other)).to_vec();
+        assert!(whole
+            .iter()
+            .zip(&y)
+            .any(|(a, b)| a.to_bits() != b.to_bits()));
     }
 
     #[test]

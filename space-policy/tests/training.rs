@@ -961,3 +961,40 @@ fn input_noise_is_seeded_per_batch_row() {
     .validate()
     .is_err());
 }
+
+/// Dropout changes what is learnt, is reproducible from the seed, does not
+/// depend on how the batch is split across threads (its masks are drawn per
+/// batch row), and leaves the validation loss (a plain forward pass) alone:
+/// before the first step, a trainer with and one without dropout report the
+/// same validation loss.
+#[test]
+fn dropout_is_seeded_per_batch_row_and_off_at_validation() {
+    let eps = toy(10, 20, 1, SourceKind::Robot, 0);
+    let run = |dropout, threads, epochs| {
+        let config = TrainConfig {
+            dropout,
+            ..small_config(epochs, 9, threads)
+        };
+        let mut tr = Trainer::new(config, vec![Source::new("arm", eps.clone())]).unwrap();
+        let val = tr.validation_loss().0.unwrap();
+        let first = tr.train_step().unwrap().loss;
+        tr.train().unwrap();
+        (val, first, bits(tr.mlp().params()))
+    };
+    let (v0, l0, plain) = run(0.0, 1, 2);
+    let (v1, l1, dropped) = run(0.2, 1, 2);
+    let (_, _, dropped_again) = run(0.2, 1, 2);
+    assert_eq!(v0.to_bits(), v1.to_bits());
+    assert_ne!(plain, dropped);
+    assert_ne!(l0.to_bits(), l1.to_bits());
+    assert_eq!(dropped, dropped_again);
+    let (_, l2, _) = run(0.2, 2, 1);
+    assert!((l1 - l2).abs() < 1e-6 * l1, "{l1} vs {l2}");
+    for bad in [-0.1, 0.95, f64::NAN] {
+        let config = TrainConfig {
+            dropout: bad,
+            ..TrainConfig::default()
+        };
+        assert!(config.validate().is_err(), "{bad}");
+    }
+}

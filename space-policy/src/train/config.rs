@@ -154,6 +154,14 @@ pub struct TrainConfig {
     /// written before it existed read back the same.
     #[serde(skip_serializing_if = "is_zero")]
     pub shift_augment: f64,
+    /// Dropout probability after every hidden activation during training
+    /// (inverted dropout: kept units are scaled by `1 / (1 − p)`, so
+    /// inference runs the network as it is). Default 0 (off); range
+    /// [`TrainConfig::DROPOUT`] = [0, 0.9]. Left out of the serialised
+    /// configuration when 0, so configurations (and cache keys) written
+    /// before it existed read back the same.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub dropout: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -181,6 +189,7 @@ impl Default for TrainConfig {
             action_scale: ActionScale::default(),
             obs_noise: 0.1,
             shift_augment: 0.0,
+            dropout: 0.0,
         }
     }
 }
@@ -206,6 +215,8 @@ impl TrainConfig {
     pub const OBS_NOISE: RangeSpec<f64> = RangeSpec::new(0.0, 1.0);
     /// Valid planar-shift half-widths, m.
     pub const SHIFT_AUGMENT: RangeSpec<f64> = RangeSpec::new(0.0, 0.2);
+    /// Valid dropout probabilities.
+    pub const DROPOUT: RangeSpec<f64> = RangeSpec::new(0.0, 0.9);
     /// Valid lever arms of [`ActionScale::Physical`], m.
     pub const LEVER_ARM: RangeSpec<f64> = RangeSpec::new(0.0, 10.0).open_below();
 
@@ -245,6 +256,7 @@ impl TrainConfig {
         }
         Self::OBS_NOISE.check("obs_noise", self.obs_noise)?;
         Self::SHIFT_AUGMENT.check("shift_augment", self.shift_augment)?;
+        Self::DROPOUT.check("dropout", self.dropout)?;
         if let ActionScale::Physical { lever_arm } = self.action_scale {
             Self::LEVER_ARM.check("action_scale.lever_arm", lever_arm)?;
         }

@@ -35,7 +35,7 @@ use space_core::{ActionTarget, RotationConvention};
 use crate::data::{SampleSet, ACTION_DIM};
 use crate::exec::Exec;
 use crate::features::{FeatureSpec, InputLayout};
-use crate::mlp::{Mlp, TensorInfo, Workspace};
+use crate::mlp::{Dropout, Mlp, TensorInfo, Workspace};
 use crate::norm::Normalizer;
 use crate::optim::{chunk_sum, sum_squares, AdamState, CHUNK};
 use crate::policy::{sigmoid, GripperHead, MlpPolicy, PolicyMeta, SourceInfo, TrainingInfo};
@@ -288,12 +288,35 @@ impl Trainer {
                 masked_sources: &masked_sources,
                 masked_columns: &self.layout.masked,
             });
+            // one dropout key per optimiser step, on a stream of its own
+            let dropout = (self.config.dropout > 0.0).then(|| {
+                let key = self
+                    .config
+                    .seed
+                    .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    .wrapping_add(self.step.wrapping_mul(0xD1B5_4A32_D192_ED03))
+                    ^ DROPOUT_SALT;
+                (self.config.dropout as f32, key)
+            });
             let job = |(k, shard): (usize, &mut Shard)| {
                 let lo = k * b / t;
                 let hi = (k + 1) * b / t;
                 let rows = &batch[lo..hi];
                 let noise = noise.as_ref().map(|n| (n, lo));
-                run_shard(shard, mlp, sets, rows, (d, h, head), inv_count, true, noise);
+                let dropout = dropout.map(|(p, key)| Dropout {
+                    p,
+                    key,
+                    first_row: lo,
+                });
+                run_shard(
+                    shard,
+                    mlp,
+                    sets,
+                    rows,
+                    (d, h, head),
+                    inv_count,
+                    Pass::Train { noise, dropout },
+                );
             };
             let shards = &mut self.shards;
             self.exec.run(|par| {
@@ -399,7 +422,7 @@ impl Trainer {
                 let end = (start + ROWS).min(set.n);
                 idx.clear();
                 idx.extend((start..end).map(|i| (s as u32, i as u32)));
-                run_shard(shard, &self.mlp, sets, &idx, (d, h, head), 1.0, false, None);
+                run_shard(shard, &self.mlp, sets, &idx, (d, h, head), 1.0, Pass::Eval);
                 sse += shard.sse;
                 cnt += set.valid[start..end].iter().map(|v| *v as f64).sum::<f64>()
                     * ACTION_DIM as f64;
@@ -658,6 +681,21 @@ impl InputNoise<'_> {
 const NOISE_SALT: u64 = 0x6E6F_6973_655F_7631;
 /// Salt of the planar-shift streams.
 const SHIFT_SALT: u64 = 0x7368_6966_745F_7631;
+/// Salt of the dropout masks.
+const DROPOUT_SALT: u64 = 0x6472_6F70_5F76_3031;
+
+/// What [`run_shard`] does besides the loss.
+#[derive(Clone, Copy)]
+enum Pass<'a> {
+    /// Loss only, on the inputs as they are (validation).
+    Eval,
+    /// Loss and gradient, with the batch's input noise (and the batch row
+    /// of this shard's first row) and dropout.
+    Train {
+        noise: Option<(&'a InputNoise<'a>, usize)>,
+        dropout: Option<Dropout>,
+    },
+}
 
 /// Gather the rows of `idx`, run the forward pass, accumulate the masked
 /// loss into `shard.sse` and (if `backward`) the gradient into `shard.grad`:
@@ -665,7 +703,6 @@ const SHIFT_SALT: u64 = 0x7368_6966_745F_7631;
 /// inv_count`; on a classifier gripper channel the binary cross-entropy of
 /// the logit, `dL/dy = mask · (σ(y) − t) · inv_count` (a regressed gripper
 /// is a motion-like channel). `dims` = (input width, horizon, gripper head).
-#[allow(clippy::too_many_arguments)]
 fn run_shard(
     shard: &mut Shard,
     mlp: &Mlp,
@@ -673,9 +710,12 @@ fn run_shard(
     idx: &[(u32, u32)],
     dims: (usize, usize, GripperHead),
     inv_count: f32,
-    backward: bool,
-    noise: Option<(&InputNoise<'_>, usize)>,
+    pass: Pass<'_>,
 ) {
+    let (backward, noise, dropout) = match pass {
+        Pass::Eval => (false, None, None),
+        Pass::Train { noise, dropout } => (true, noise, dropout),
+    };
     let (d, h, head) = dims;
     let rows = idx.len();
     let o = h * ACTION_DIM;
@@ -700,7 +740,7 @@ fn run_shard(
     if let Some((n, first_row)) = noise {
         n.apply(&mut shard.x[..rows * d], d, idx, first_row);
     }
-    let y = mlp.forward(&shard.x, rows, &mut shard.ws);
+    let y = mlp.forward_train(&shard.x, rows, &mut shard.ws, dropout);
     let classifier = head == GripperHead::Classifier;
     let motion = if classifier {
         ACTION_DIM - 1

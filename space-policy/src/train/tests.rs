@@ -106,13 +106,24 @@ fn shard_gradient_of_the_gripper_logit_matches_finite_differences() {
         grad: vec![0.0; tr.mlp.num_params()],
         ..Shard::default()
     };
-    run_shard(&mut shard, &tr.mlp, &tr.train, &idx, dims, inv, true, None);
+    run_shard(
+        &mut shard,
+        &tr.mlp,
+        &tr.train,
+        &idx,
+        dims,
+        inv,
+        Pass::Train {
+            noise: None,
+            dropout: None,
+        },
+    );
     let grad = shard.grad.clone();
     let out_bias = tr.mlp.tensors().last().unwrap().clone();
     assert_eq!(out_bias.len(), 3 * ACTION_DIM);
     let loss_at = |mlp: &Mlp| {
         let mut s = Shard::default();
-        run_shard(&mut s, mlp, &tr.train, &idx, dims, inv, false, None);
+        run_shard(&mut s, mlp, &tr.train, &idx, dims, inv, Pass::Eval);
         s.sse * inv as f64
     };
     let params: Vec<usize> = [6, 13, 20, 0, 3]
