@@ -415,7 +415,7 @@ def main():
         )
     )
 
-    cr = lock_versions(root, ["rapier3d-f64", "mcap", "gemm", "nalgebra", "criterion"])
+    cr = lock_versions(root, ["rapier3d-f64", "mcap", "nalgebra", "criterion"])
     load0 = open(os.path.join(res, "load-start.txt")).read().strip()
     load1 = open(os.path.join(res, "load-end.txt")).read().strip()
     lines = []

@@ -153,7 +153,7 @@ pub(crate) fn run(data: &[u8]) -> bool {
     let k = input.byte();
     let n = usize::from(k / 2) % 64;
     let mut pairs = Vec::with_capacity(n);
-    if k % 2 == 0 {
+    if k.is_multiple_of(2) {
         for _ in 0..n {
             pairs.push((input.vec6(), input.vec6()));
         }

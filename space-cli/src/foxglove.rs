@@ -382,7 +382,10 @@ impl Streamer {
         }
         self.tf.log_with_time(&transform(ns, "tcp", &frame.tcp), ns);
         self.path.push(frame.tcp.position);
-        let with_path = (self.frames % PATH_EVERY_TICKS == 0).then_some(self.path.as_slice());
+        let with_path = self
+            .frames
+            .is_multiple_of(PATH_EVERY_TICKS)
+            .then_some(self.path.as_slice());
         let update = SceneUpdate {
             deletions: vec![],
             entities: scene_entities(ns, trace, frame, with_path),

@@ -4,16 +4,18 @@
 //! regenerated deliberately when issue 13 changed the simulator's physics
 //! and when issue 14 changed the learner (gripper head, input features),
 //! and when issue 15 gave every claim its verdict and 95 % intervals under
-//! one rule; its `made_with` says so). Training runs `gemm` with runtime SIMD dispatch, so trained
-//! policies may differ on a CPU with other SIMD features: there only the
-//! experiments that train nothing are compared (and the test says so).
+//! one rule; its `made_with` says so). Training's GEMM gives the same bits
+//! with AVX-512, AVX2 or neither, but other arithmetic (libm's `sin`, `ln`
+//! and `exp`, which glibc picks by CPU) is not promised to, so on a CPU with
+//! other SIMD features only the experiments that train nothing are
+//! compared (and the test says so).
 
 use std::process::Command;
 
 /// The experiments whose numbers come from the simulator alone.
 const UNTRAINED: [&str; 2] = ["replay", "calib-traj"];
 
-/// The CPU features that pick `gemm`'s kernels, as the golden file records
+/// The CPU features that pick the SIMD builds, as the golden file records
 /// them (`x86_64+avx2+avx512f+fma` on the machine that made it).
 fn cpu_features() -> String {
     let mut tag = vec![std::env::consts::ARCH.to_string()];
@@ -65,7 +67,7 @@ fn reproduce_smoke_matches_the_golden_file() {
     if !same_cpu {
         eprintln!(
             "this CPU's features are {here}, the golden file's {}: trained policies may \
-             differ with gemm's SIMD kernels, so only {UNTRAINED:?} are compared",
+             differ with other SIMD builds, so only {UNTRAINED:?} are compared",
             golden["cpu_features"]
         );
     }

@@ -343,7 +343,7 @@ impl CalibrationMotion {
         let p = &self.params;
         let mut u = match p.pattern {
             CalibPattern::Random => {
-                if self.step > 0 && self.step % p.redirect_every == 0 {
+                if self.step > 0 && self.step.is_multiple_of(p.redirect_every) {
                     let fresh = gaussian6(rng);
                     let norm = (p.keep * p.keep + (1.0 - p.keep).powi(2)).sqrt();
                     self.direction = (self.direction * p.keep + fresh * (1.0 - p.keep)) / norm;

@@ -65,9 +65,11 @@
 //!
 //! # Numbers
 //!
-//! All network arithmetic is `f32`. Training GEMMs go through the `gemm`
-//! crate (runtime AVX2/FMA/AVX-512 dispatch); single-observation inference
-//! uses a hand-written AVX2/FMA GEMV (scalar fallback elsewhere), so
+//! All network arithmetic is `f32`. Training GEMMs run a hand-written
+//! kernel (AVX-512, AVX2/FMA or scalar, picked at run time) whose every sum
+//! runs in one fixed order, so the three builds give the same bits;
+//! single-observation inference uses a hand-written AVX2/FMA GEMV (scalar
+//! fallback elsewhere) that sums in another order, so
 //! [`MlpPolicy::predict`] agrees with the batched training forward pass to
 //! about 1e-6 relative, not bit for bit. Save/load is exact.
 //!

@@ -1,11 +1,11 @@
-//! Dense `f32` kernels: GEMM through the `gemm` crate for training, a GEMV
-//! for single-observation inference (one safe body, compiled for AVX2/FMA
-//! when the CPU has them, as in `optim.rs`).
+//! Dense `f32` kernels: a packed GEMM for training and a GEMV for
+//! single-observation inference, each one safe body compiled for
+//! AVX-512 or AVX2/FMA when the CPU has them (as in `optim.rs`), with a
+//! fixed summation order, so every build gives the same bits.
 //!
 //! Matrices are row-major and contiguous, read transposed through strides
-//! ([`Mat`]). Two calls are unsafe: into `gemm`, after the slices are
-//! checked against the strides, and into the AVX2/FMA build of the GEMV
-//! body, after the CPU features are detected (the body itself is safe code).
+//! ([`Mat`]). The only unsafe calls are into the builds for wider vectors,
+//! after the CPU features are detected (the bodies themselves are safe code).
 
 /// A matrix operand of [`matmul`]: its elements and the strides between
 /// columns and between rows.
@@ -36,6 +36,15 @@ impl<'a> Mat<'a> {
         }
     }
 
+    /// The transpose (the same elements, the strides swapped).
+    fn t(self) -> Self {
+        Self {
+            data: self.data,
+            col_stride: self.row_stride,
+            row_stride: self.col_stride,
+        }
+    }
+
     /// Elements a `rows × cols` matrix with these strides addresses.
     fn span(&self, rows: usize, cols: usize) -> usize {
         if rows == 0 || cols == 0 {
@@ -46,9 +55,27 @@ impl<'a> Mat<'a> {
     }
 }
 
+/// Rows of `A` per register tile.
+const MR: usize = 8;
+/// Columns of `B` per register tile.
+const NR: usize = 32;
+
+std::thread_local! {
+    /// A packed panel of `B` (only for a `B` whose rows are not contiguous:
+    /// the forward pass's `Wᵀ`), grown to the largest seen on this thread
+    /// and then reused, so a training step allocates nothing once warm.
+    static PACK: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// `C (m×n) = [C +] A (m×k) · B (k×n)`, `C` row-major and contiguous: the
 /// forward pass `Y = X Wᵀ` with `B` a [`Mat::transposed`] weight, the
 /// input gradient `dX = dY W`, the weight gradient `dW = dYᵀ X`.
+///
+/// Every element is `Σ_k a_ik b_kj` summed from zero in `k` order with
+/// fused multiply-adds (one rounding each), then added to `C` when `acc`.
+/// The order does not depend on the tile, the vector width or the CPU, so
+/// the AVX-512, the AVX2 and the portable builds of the kernel give the
+/// same bits (test `matmul_is_the_same_bits_in_every_build`).
 pub(crate) fn matmul(
     m: usize,
     k: usize,
@@ -58,36 +85,325 @@ pub(crate) fn matmul(
     c: &mut [f32],
     acc: bool,
 ) {
+    matmul_with(m, k, n, a, b, c, acc, Kernel::detect());
+}
+
+/// Which build of the micro-kernel runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kernel {
+    /// 512-bit fused multiply-adds.
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+    /// 256-bit fused multiply-adds.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// Scalar `f32::mul_add` (the instruction where the target has one,
+    /// libm's `fmaf` where not).
+    Portable,
+}
+
+impl Kernel {
+    /// The widest build the CPU runs.
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                return Self::Avx512;
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return Self::Avx2;
+            }
+        }
+        Self::Portable
+    }
+
+    /// Rows of `A` per register tile (at most [`MR`]): 8 × 32 in 16
+    /// 512-bit registers, 6 × 16 (twice) in 12 256-bit ones. The tile
+    /// shape changes no sum, only how many run at once.
+    fn rows(self) -> usize {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => 6,
+            _ => MR,
+        }
+    }
+}
+
+/// One register tile's operands: up to [`MR`] rows of `A` (row `r` at
+/// `a[rows[r] + kk · a_col]`) and up to [`NR`] columns of `B` (`b[kk ·
+/// ldb + j]`, `j < w`), over `k`.
+#[derive(Clone, Copy)]
+struct Tile<'a> {
+    a: &'a [f32],
+    rows: [usize; MR],
+    a_col: usize,
+    b: &'a [f32],
+    ldb: usize,
+    w: usize,
+    k: usize,
+}
+
+impl Tile<'_> {
+    /// Panics unless every element the tile reads lies in its slices (so
+    /// the vector builds may read without further checks).
+    fn check(&self) {
+        if self.k == 0 {
+            return;
+        }
+        let last_k = (self.k - 1) * self.a_col;
+        assert!(self.rows.iter().all(|&r| r + last_k < self.a.len()));
+        assert!(self.w >= 1 && self.w <= NR);
+        assert!((self.k - 1) * self.ldb + self.w <= self.b.len());
+    }
+
+    fn run(&self, kernel: Kernel, out: &mut [[f32; NR]; MR]) {
+        self.check();
+        match kernel {
+            // SAFETY: `detect` found the CPU features each build enables,
+            // and `check` the bounds of every read.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { tile_avx512(self, out) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { tile_avx2(self, out) },
+            Kernel::Portable => tile_portable(self, out),
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn matmul_with(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Mat<'_>,
+    b: Mat<'_>,
+    c: &mut [f32],
+    acc: bool,
+    kernel: Kernel,
+) {
     assert!(a.span(m, k) <= a.data.len() && b.span(k, n) <= b.data.len() && c.len() >= m * n);
     if m == 0 || n == 0 {
         return;
     }
-    let s = |x: usize| x as isize;
-    // SAFETY: lengths checked above against the strides, so every element
-    // addressed lies in its slice; `c` is borrowed mutably, so it aliases
-    // neither `a` nor `b`.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            s(n),
-            acc,
-            a.data.as_ptr(),
-            s(a.col_stride),
-            s(a.row_stride),
-            b.data.as_ptr(),
-            s(b.col_stride),
-            s(b.row_stride),
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        )
+    if k == 0 {
+        if !acc {
+            c[..m * n].fill(0.0);
+        }
+        return;
+    }
+    if b.col_stride != 1 && m < n {
+        // A `B` without contiguous rows has to be packed, `k × n` values;
+        // `Cᵀ = Bᵀ Aᵀ` packs `Aᵀ` instead, `k × m`. Its sums are the same
+        // products in the same order (`a b` and `b a` round alike), so the
+        // same bits; the tiles are written back transposed.
+        product(n, k, m, b.t(), a.t(), (c, n, true), acc, kernel);
+    } else {
+        product(m, k, n, a, b, (c, n, false), acc, kernel);
+    }
+}
+
+/// [`matmul_with`]'s product `A (m×k) · B (k×n)` into `out` = (`C`, its
+/// row length, whether `C` holds the transpose of the product).
+#[allow(clippy::too_many_arguments)]
+fn product(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Mat<'_>,
+    b: Mat<'_>,
+    out: (&mut [f32], usize, bool),
+    acc: bool,
+    kernel: Kernel,
+) {
+    let (c, ldc, transposed) = out;
+    PACK.with(|pack| {
+        let mut pack = pack.borrow_mut();
+        let mut tile = [[0.0f32; NR]; MR];
+        for j0 in (0..n).step_by(NR) {
+            let w = NR.min(n - j0);
+            // B's columns j0..j0 + w: read in place when its rows are
+            // contiguous, else packed (NR values per k).
+            let (bs, ldb): (&[f32], usize) = if b.col_stride == 1 {
+                (&b.data[j0..], b.row_stride)
+            } else {
+                if pack.len() < NR * k {
+                    pack.resize(NR * k, 0.0);
+                }
+                for (kk, row) in pack[..NR * k].chunks_exact_mut(NR).enumerate() {
+                    let from = &b.data[kk * b.row_stride + j0 * b.col_stride..];
+                    for (j, v) in row[..w].iter_mut().enumerate() {
+                        *v = from[j * b.col_stride];
+                    }
+                }
+                (&pack[..NR * k], NR)
+            };
+            let mr = kernel.rows();
+            for i0 in (0..m).step_by(mr) {
+                let h = mr.min(m - i0);
+                // rows past the end repeat the last one; their sums are dropped
+                let rows = std::array::from_fn(|r| (i0 + r.min(h - 1)) * a.row_stride);
+                let t = Tile {
+                    a: a.data,
+                    rows,
+                    a_col: a.col_stride,
+                    b: bs,
+                    ldb,
+                    w,
+                    k,
+                };
+                t.run(kernel, &mut tile);
+                for (r, sums) in tile.iter().enumerate().take(h) {
+                    let i = i0 + r;
+                    if transposed {
+                        for (j, v) in sums[..w].iter().enumerate() {
+                            let o = &mut c[(j0 + j) * ldc + i];
+                            *o = if acc { *o + v } else { *v };
+                        }
+                    } else {
+                        let dst = &mut c[i * ldc + j0..i * ldc + j0 + w];
+                        if acc {
+                            for (o, v) in dst.iter_mut().zip(sums) {
+                                *o += v;
+                            }
+                        } else {
+                            dst.copy_from_slice(&sums[..w]);
+                        }
+                    }
+                }
+            }
+        }
+    });
+}
+
+/// The portable micro-kernel: `MR × NR` sums, each from zero in `k` order
+/// with fused multiply-adds. The vector builds below do exactly this
+/// arithmetic, lane by lane (columns past `w` stay zero).
+fn tile_portable(t: &Tile<'_>, out: &mut [[f32; NR]; MR]) {
+    *out = [[0.0; NR]; MR];
+    for kk in 0..t.k {
+        let b = &t.b[kk * t.ldb..kk * t.ldb + t.w];
+        for (o, &row) in out.iter_mut().zip(&t.rows) {
+            let a = t.a[row + kk * t.a_col];
+            for (ov, bv) in o.iter_mut().zip(b) {
+                *ov = a.mul_add(*bv, *ov);
+            }
+        }
+    }
+}
+
+/// The lanes `< w` of the two 16-lane halves of a tile row.
+#[cfg(target_arch = "x86_64")]
+fn masks16(w: usize) -> [u16; 2] {
+    let lo = if w >= 16 { u16::MAX } else { (1u16 << w) - 1 };
+    let hi = if w >= 32 {
+        u16::MAX
+    } else if w > 16 {
+        (1u16 << (w - 16)) - 1
+    } else {
+        0
+    };
+    [lo, hi]
+}
+
+/// [`tile_portable`] in 512-bit registers: two per tile row (16
+/// accumulators), `B` read with masked loads past `w` (which never fault).
+///
+/// # Safety
+/// The CPU must support AVX-512F, and [`Tile::check`] must have passed.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn tile_avx512(t: &Tile<'_>, out: &mut [[f32; NR]; MR]) {
+    use std::arch::x86_64::*;
+    let [m0, m1] = masks16(t.w);
+    let (a, b) = (t.a.as_ptr(), t.b.as_ptr());
+    let mut acc = [[_mm512_setzero_ps(); 2]; MR];
+    for kk in 0..t.k {
+        // SAFETY: `check` bounds every row's and column's read for kk < k;
+        // masked-off lanes are not read.
+        unsafe {
+            let bk = b.add(kk * t.ldb);
+            let b0 = _mm512_maskz_loadu_ps(m0, bk);
+            let b1 = _mm512_maskz_loadu_ps(m1, bk.add(16));
+            let off = kk * t.a_col;
+            for (r, tr) in acc.iter_mut().enumerate() {
+                let ar = _mm512_set1_ps(*a.add(t.rows[r] + off));
+                tr[0] = _mm512_fmadd_ps(ar, b0, tr[0]);
+                tr[1] = _mm512_fmadd_ps(ar, b1, tr[1]);
+            }
+        }
+    }
+    for (tr, o) in acc.iter().zip(out.iter_mut()) {
+        // SAFETY: each output row holds NR = 32 floats.
+        unsafe {
+            _mm512_storeu_ps(o.as_mut_ptr(), tr[0]);
+            _mm512_storeu_ps(o.as_mut_ptr().add(16), tr[1]);
+        }
+    }
+}
+
+/// [`tile_portable`] in 256-bit registers: the first 6 rows of the tile in
+/// two 6 × 16 blocks of 12 accumulators, `B` read with masked loads past
+/// `w`.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA, and [`Tile::check`] must have passed.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tile_avx2(t: &Tile<'_>, out: &mut [[f32; NR]; MR]) {
+    use std::arch::x86_64::*;
+    const R: usize = 6;
+    let lane = |c: usize| -> __m256i {
+        let m: [i32; 8] = std::array::from_fn(|l| if c + l < t.w { -1 } else { 0 });
+        // SAFETY: reads the 8 lanes of a local array.
+        unsafe { _mm256_loadu_si256(m.as_ptr().cast()) }
+    };
+    let (a, b) = (t.a.as_ptr(), t.b.as_ptr());
+    let rows: [usize; R] = std::array::from_fn(|r| t.rows[r]);
+    for c0 in [0, 16] {
+        if c0 >= t.w {
+            break;
+        }
+        let mut acc = [[_mm256_setzero_ps(); 2]; R];
+        let step = |acc: &mut [[__m256; 2]; R], kk: usize, b0: __m256, b1: __m256| {
+            let off = kk * t.a_col;
+            for (tr, &row) in acc.iter_mut().zip(&rows) {
+                // SAFETY: `check` bounds every row's read for kk < k.
+                let ar = unsafe { _mm256_set1_ps(*a.add(row + off)) };
+                tr[0] = _mm256_fmadd_ps(ar, b0, tr[0]);
+                tr[1] = _mm256_fmadd_ps(ar, b1, tr[1]);
+            }
+        };
+        if c0 + 16 <= t.w {
+            for kk in 0..t.k {
+                // SAFETY: as in `tile_avx512`; the 16 lanes lie below `w`.
+                let (b0, b1) = unsafe {
+                    let bk = b.add(kk * t.ldb + c0);
+                    (_mm256_loadu_ps(bk), _mm256_loadu_ps(bk.add(8)))
+                };
+                step(&mut acc, kk, b0, b1);
+            }
+        } else {
+            let (k0, k1) = (lane(c0), lane(c0 + 8));
+            for kk in 0..t.k {
+                // SAFETY: as in `tile_avx512`; masked-off lanes are not read.
+                let (b0, b1) = unsafe {
+                    let bk = b.add(kk * t.ldb + c0);
+                    (
+                        _mm256_maskload_ps(bk, k0),
+                        _mm256_maskload_ps(bk.add(8), k1),
+                    )
+                };
+                step(&mut acc, kk, b0, b1);
+            }
+        }
+        for (tr, o) in acc.iter().zip(out.iter_mut()) {
+            let o = &mut o[c0..c0 + 16];
+            // SAFETY: `o` holds 16 floats.
+            unsafe {
+                _mm256_storeu_ps(o.as_mut_ptr(), tr[0]);
+                _mm256_storeu_ps(o.as_mut_ptr().add(8), tr[1]);
+            }
+        }
     }
 }
 
@@ -313,6 +629,70 @@ mod tests {
         ] {
             for (x, y) in got.iter().zip(&want) {
                 assert!((x - y).abs() < 1e-5, "{what}: {x} vs {y}");
+            }
+        }
+    }
+
+    /// Every build of the micro-kernel that this CPU runs gives the
+    /// portable build's bits, for shapes with and without partial tiles,
+    /// every operand layout, and with and without `acc`; and the result is
+    /// the naive product within rounding.
+    #[test]
+    fn matmul_is_the_same_bits_in_every_build() {
+        let mut kernels = vec![Kernel::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                kernels.push(Kernel::Avx2);
+            }
+            if std::is_x86_feature_detected!("avx512f") {
+                kernels.push(Kernel::Avx512);
+            }
+        }
+        for (m, k, n) in [
+            (1, 1, 1),
+            (8, 32, 32),
+            (9, 5, 33),
+            (32, 47, 112),
+            (64, 256, 17),
+            (3, 0, 4),
+        ] {
+            let a = data(m * k, 3);
+            let b = data(n * k, 4);
+            let want = naive_abt(m, k, n, &a, &b);
+            let bt = transpose(&b, n, k);
+            let at = transpose(&a, m, k);
+            for layout in 0..3 {
+                let (lhs, rhs) = match layout {
+                    0 => (Mat::rows(&a, k), Mat::transposed(&b, k)),
+                    1 => (Mat::rows(&a, k), Mat::rows(&bt, n)),
+                    _ => (Mat::transposed(&at, m), Mat::rows(&bt, n)),
+                };
+                for acc in [false, true] {
+                    let run = |kernel| {
+                        let mut c = data(m * n, 5);
+                        matmul_with(m, k, n, lhs, rhs, &mut c, acc, kernel);
+                        c
+                    };
+                    let portable = run(Kernel::Portable);
+                    let init = data(m * n, 5);
+                    for (i, (x, w)) in portable.iter().zip(&want).enumerate() {
+                        let w = if acc { w + init[i] } else { *w };
+                        assert!(
+                            (x - w).abs() < 1e-4,
+                            "{m}×{k}×{n} layout {layout}: {x} vs {w}"
+                        );
+                    }
+                    for &kernel in &kernels[1..] {
+                        let got = run(kernel);
+                        assert!(
+                            got.iter()
+                                .zip(&portable)
+                                .all(|(x, y)| x.to_bits() == y.to_bits()),
+                            "{kernel:?} {m}×{k}×{n} layout {layout} acc {acc}"
+                        );
+                    }
+                }
             }
         }
     }

@@ -250,9 +250,21 @@ impl AdamConsts {
         self.body(p, m, v, g)
     }
 
+    /// The same body in 512-bit registers (elementwise, so again the same bits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn body_avx512(&self, p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32]) {
+        self.body(p, m, v, g)
+    }
+
     fn apply(&self, p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32]) {
         #[cfg(target_arch = "x86_64")]
         {
+            if std::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F.
+                unsafe { self.body_avx512(p, m, v, g) };
+                return;
+            }
             if std::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU supports AVX2.
                 unsafe { self.body_avx2(p, m, v, g) };
@@ -336,6 +348,50 @@ mod tests {
         .validate()
         .is_err());
         assert!(OptimizerConfig { min_lr: 1.0, ..c }.validate().is_err());
+    }
+
+    /// The AVX2 and AVX-512 builds of the Adam body give the portable
+    /// body's bits (when this CPU runs them).
+    #[test]
+    fn adam_body_is_the_same_bits_in_every_build() {
+        let k = AdamConsts {
+            grad_scale: 0.7,
+            l2: 1e-3,
+            b1: 0.9,
+            b2: 0.999,
+            inv_sqrt_bc2: 1.3,
+            eps: 1e-8,
+            decoupled: 0.9999,
+            step_size: 1e-3,
+        };
+        let n = 1000;
+        let init = |s: u32| -> Vec<f32> {
+            (0..n as u32)
+                .map(|i| ((i.wrapping_mul(2654435761) ^ s) % 2000) as f32 / 1000.0 - 1.0)
+                .collect()
+        };
+        let g = init(4);
+        type Body<'a> = &'a dyn Fn(&mut [f32], &mut [f32], &mut [f32]);
+        let run = |f: Body<'_>| {
+            let (mut p, mut m, mut v) = (init(1), init(2), init(3));
+            v.iter_mut().for_each(|x| *x = x.abs());
+            f(&mut p, &mut m, &mut v);
+            [p, m, v].map(|x| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>())
+        };
+        let portable = run(&|p, m, v| k.body(p, m, v, &g));
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2.
+                let got = run(&|p, m, v| unsafe { k.body_avx2(p, m, v, &g) });
+                assert_eq!(got, portable);
+            }
+            if std::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F.
+                let got = run(&|p, m, v| unsafe { k.body_avx512(p, m, v, &g) });
+                assert_eq!(got, portable);
+            }
+        }
     }
 
     #[test]

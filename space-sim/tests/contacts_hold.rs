@@ -55,7 +55,7 @@ struct Depths {
 fn command(lim: f64, k: usize, lateral: bool) -> Vec6 {
     let mut u = Vec6::zeros();
     if lateral {
-        let s = if (k / 4) % 2 == 0 { 1.0 } else { -1.0 };
+        let s = if (k / 4).is_multiple_of(2) { 1.0 } else { -1.0 };
         let lat = lim * 0.4;
         u[0] = s * lat * 0.6;
         u[1] = s * lat * 0.8;

@@ -61,7 +61,7 @@ fn robot_episode(rng: &mut ChaCha8Rng, id: u64, steps: usize, n_task: usize) -> 
         instruction: "put the box on the shelf".into(),
         seed: rng.random(),
         source: SourceKind::Robot,
-        rotation_convention: if id % 2 == 0 {
+        rotation_convention: if id.is_multiple_of(2) {
             RotationConvention::RotationVector
         } else {
             RotationConvention::EulerXyz
