@@ -80,7 +80,7 @@ impl Preset {
             cotrain_fr3: 20,
             cotrain_ur5: 100,
             cotrain_tasks: vec![TaskKind::Stack],
-            zero_shot_ur5: 100,
+            zero_shot_ur5: 250,
             hand: 150,
             hand_fr3: 10,
             fleet_units: 10,
