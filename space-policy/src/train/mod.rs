@@ -290,12 +290,7 @@ impl Trainer {
             });
             // one dropout key per optimiser step, on a stream of its own
             let dropout = (self.config.dropout > 0.0).then(|| {
-                let key = self
-                    .config
-                    .seed
-                    .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                    .wrapping_add(self.step.wrapping_mul(0xD1B5_4A32_D192_ED03))
-                    ^ DROPOUT_SALT;
+                let key = step_key(self.config.seed, self.step) ^ DROPOUT_SALT;
                 (self.config.dropout as f32, key)
             });
             let job = |(k, shard): (usize, &mut Shard)| {
@@ -636,11 +631,7 @@ impl InputNoise<'_> {
     fn apply(&self, x: &mut [f32], d: usize, idx: &[(u32, u32)], first_row: usize) {
         use rand::{Rng, SeedableRng};
         for (r, (row, &(s, _))) in x.chunks_exact_mut(d).zip(idx).enumerate() {
-            let key = self
-                .seed
-                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                .wrapping_add(self.step.wrapping_mul(0xD1B5_4A32_D192_ED03))
-                .wrapping_add((first_row + r) as u64);
+            let key = step_key(self.seed, self.step).wrapping_add((first_row + r) as u64);
             if self.shift > 0.0 {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(key ^ SHIFT_SALT);
                 let offset: [f32; 2] =
@@ -675,6 +666,13 @@ impl InputNoise<'_> {
             }
         }
     }
+}
+
+/// The key of optimiser step `step` of a training seeded `seed`, from which
+/// the step's input noise (per batch row) and dropout masks are drawn.
+fn step_key(seed: u64, step: u64) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(step.wrapping_mul(0xD1B5_4A32_D192_ED03))
 }
 
 /// Salt of the input-noise streams (apart from the other seeded streams).
