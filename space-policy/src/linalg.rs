@@ -7,6 +7,10 @@
 //! ([`Mat`]). The only unsafe calls are into the builds for wider vectors,
 //! after the CPU features are detected (the bodies themselves are safe code).
 
+mod packed;
+
+pub(crate) use packed::PackedWeight;
+
 /// A matrix operand of [`matmul`]: its elements and the strides between
 /// columns and between rows.
 #[derive(Clone, Copy, Debug)]
@@ -556,11 +560,23 @@ fn gemv_fused(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
             *yj = bj + tail(s, ri, x, k8);
         }
     }
-    let rest = y[n4..]
-        .iter_mut()
-        .zip(&b[n4..])
-        .zip(w[n4 * k..].chunks_exact(k));
-    for ((yj, bj), row) in rest {
+    gemv_one_chain(&w[n4 * k..], x, &b[n4..], &mut y[n4..]);
+}
+
+/// [`gemv_fused`]'s last `n mod 4` rows (`w` holds them, row-major): one
+/// accumulator of eight lanes per row over every 8-column block, then the
+/// rest of the row one by one.
+#[inline(always)]
+pub(super) fn gemv_one_chain(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) {
+    let k = x.len();
+    if k == 0 {
+        for (yj, bj) in y.iter_mut().zip(b) {
+            *yj = bj + 0.0;
+        }
+        return;
+    }
+    let k8 = k / 8 * 8;
+    for ((yj, bj), row) in y.iter_mut().zip(b).zip(w.chunks_exact(k)) {
         let mut a = [0.0f32; 8];
         for (xc, rc) in x.chunks_exact(8).zip(row.chunks_exact(8)) {
             fma8(&mut a, arr(rc), arr(xc));

@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::linalg::{gemv_bias, matmul, Mat};
+use crate::linalg::{gemv_bias, matmul, Mat, PackedWeight};
 use crate::{Error, Result};
 
 /// `LayerNorm`'s epsilon (PyTorch's default).
@@ -317,12 +317,33 @@ impl Mlp {
 
     /// Forward pass of one input `x` into `out` with caller-owned scratch:
     /// no allocation. `scratch` holds two buffers of at least the widest
-    /// hidden layer each (see [`InferenceScratch`]).
+    /// hidden layer each (see [`InferenceScratch`]). [`PackedMlp`] gives
+    /// the same bits faster where the CPU has AVX-512.
     pub fn forward_one(
         &self,
         x: &[f32],
         scratch: &mut InferenceScratch,
         out: &mut [f32],
+    ) -> Result<()> {
+        self.forward_one_with(x, scratch, out, |_, l, p, input, y| {
+            gemv_bias(
+                &p[l.w..l.w + l.n_in * l.n_out],
+                input,
+                &p[l.b..l.b + l.n_out],
+                y,
+            )
+        })
+    }
+
+    /// [`Mlp::forward_one`] with the linear layers computed by `gemv`
+    /// (called with the layer's index, hidden layers first, its place in
+    /// the parameters, the parameters, the input and the output).
+    fn forward_one_with(
+        &self,
+        x: &[f32],
+        scratch: &mut InferenceScratch,
+        out: &mut [f32],
+        gemv: impl Fn(usize, LinearAt, &[f32], &[f32], &mut [f32]),
     ) -> Result<()> {
         if x.len() != self.config.input_dim {
             return Err(Error::shape(
@@ -346,15 +367,10 @@ impl Mlp {
         let p = &self.params;
         let (mut cur, mut nxt) = (&mut scratch.a, &mut scratch.b);
         let mut input: &[f32] = x;
-        for h in &self.hidden {
+        for (i, h) in self.hidden.iter().enumerate() {
             let l = h.lin;
             let y = &mut nxt[..l.n_out];
-            gemv_bias(
-                &p[l.w..l.w + l.n_in * l.n_out],
-                input,
-                &p[l.b..l.b + l.n_out],
-                y,
-            );
+            gemv(i, l, p, input, y);
             if let Some((g, b)) = h.norm {
                 layer_norm_row(y, &p[g..g + l.n_out], &p[b..b + l.n_out]);
             }
@@ -362,13 +378,7 @@ impl Mlp {
             std::mem::swap(&mut cur, &mut nxt);
             input = &cur[..l.n_out];
         }
-        let l = self.out;
-        gemv_bias(
-            &p[l.w..l.w + l.n_in * l.n_out],
-            input,
-            &p[l.b..l.b + l.n_out],
-            out,
-        );
+        gemv(self.hidden.len(), self.out, p, input, out);
         Ok(())
     }
 
@@ -563,6 +573,77 @@ impl InferenceScratch {
             a: vec![0.0; w],
             b: vec![0.0; w],
         }
+    }
+}
+
+/// An [`Mlp`] with its weights also laid out for one input at a time:
+/// [`PackedMlp::forward_one`] gives [`Mlp::forward_one`]'s bits, and where
+/// the CPU has AVX-512F it computes sixteen output units per register
+/// instead of reducing each unit's sums across a register's lanes. On a
+/// 2-core AMD EPYC Zen 5, a 3 × 256 policy's `act` took 4.5 µs against
+/// 7.6 µs (`cargo bench -p space-policy --bench inference`, the two builds
+/// alternated, 2026-12-25). Without AVX-512 it runs [`Mlp::forward_one`].
+/// The weights are held twice (the packed copy is as large as the network).
+///
+/// ```
+/// use space_policy::mlp::{InferenceScratch, PackedMlp};
+/// use space_policy::{Activation, Mlp, MlpConfig};
+///
+/// let config = MlpConfig {
+///     input_dim: 5,
+///     hidden: vec![32, 32],
+///     output_dim: 3,
+///     activation: Activation::Relu,
+///     layer_norm: false,
+/// };
+/// let mlp = Mlp::new(config, 7).unwrap();
+/// let packed = PackedMlp::new(mlp.clone());
+/// let mut scratch = InferenceScratch::for_mlp(&mlp);
+/// let x = [0.1, -0.2, 0.3, 0.0, 1.0];
+/// let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+/// mlp.forward_one(&x, &mut scratch, &mut a).unwrap();
+/// packed.forward_one(&x, &mut scratch, &mut b).unwrap();
+/// assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+/// ```
+#[derive(Clone, Debug)]
+pub struct PackedMlp {
+    mlp: Mlp,
+    /// The hidden layers' weights, then the output layer's.
+    layers: Vec<PackedWeight>,
+}
+
+impl PackedMlp {
+    /// Packs `mlp`'s weights (a copy as large as the network).
+    pub fn new(mlp: Mlp) -> Self {
+        let layers = mlp
+            .hidden
+            .iter()
+            .map(|h| h.lin)
+            .chain([mlp.out])
+            .map(|l| PackedWeight::new(&mlp.params[l.w..l.w + l.n_in * l.n_out], l.n_out, l.n_in))
+            .collect();
+        Self { mlp, layers }
+    }
+
+    /// The network.
+    pub fn mlp(&self) -> &Mlp {
+        &self.mlp
+    }
+
+    /// [`Mlp::forward_one`] through the packed weights: the same checks and
+    /// the same bits, no allocation.
+    pub fn forward_one(
+        &self,
+        x: &[f32],
+        scratch: &mut InferenceScratch,
+        out: &mut [f32],
+    ) -> Result<()> {
+        self.mlp
+            .forward_one_with(x, scratch, out, |i, l, p, input, y| {
+                let w = &self.layers[i];
+                debug_assert_eq!((w.rows(), w.cols()), (l.n_out, l.n_in));
+                w.gemv(input, &p[l.b..l.b + l.n_out], y)
+            })
     }
 }
 

@@ -6,7 +6,7 @@ use space_core::{Action, ActionTarget, Policy, RotationConvention, Vec6};
 
 use crate::data::ACTION_DIM;
 use crate::features::{FeatureSpec, InputLayout};
-use crate::mlp::{InferenceScratch, Mlp, MlpConfig};
+use crate::mlp::{InferenceScratch, Mlp, MlpConfig, PackedMlp};
 use crate::norm::Normalizer;
 use crate::{Error, Result};
 
@@ -200,7 +200,7 @@ pub struct SourceInfo {
 pub struct MlpPolicy {
     meta: PolicyMeta,
     layout: InputLayout,
-    mlp: Mlp,
+    mlp: PackedMlp,
     scratch: InferenceScratch,
     x: Vec<f32>,
     y: Vec<f32>,
@@ -224,7 +224,7 @@ impl MlpPolicy {
             y: vec![0.0; meta.mlp.output_dim],
             layout,
             meta,
-            mlp,
+            mlp: PackedMlp::new(mlp),
         })
     }
 
@@ -235,7 +235,7 @@ impl MlpPolicy {
 
     /// The network.
     pub fn mlp(&self) -> &Mlp {
-        &self.mlp
+        self.mlp.mlp()
     }
 
     /// Chunk length H (also [`Policy::horizon`]; inherent so that callers
@@ -352,7 +352,7 @@ impl MlpPolicy {
     /// Save as `dir/model.safetensors` + `dir/model.json` (atomic writes;
     /// `dir` is created if missing).
     pub fn save(&self, dir: impl AsRef<std::path::Path>) -> Result<()> {
-        crate::checkpoint::save_model(dir.as_ref(), &self.meta, &self.mlp).map(|_| ())
+        crate::checkpoint::save_model(dir.as_ref(), &self.meta, self.mlp.mlp()).map(|_| ())
     }
 
     /// Load what [`MlpPolicy::save`] wrote.
