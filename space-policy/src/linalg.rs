@@ -233,10 +233,22 @@ fn product(
                 if pack.len() < NR * k {
                     pack.resize(NR * k, 0.0);
                 }
-                for (kk, row) in pack[..NR * k].chunks_exact_mut(NR).enumerate() {
-                    let from = &b.data[kk * b.row_stride + j0 * b.col_stride..];
-                    for (j, v) in row[..w].iter_mut().enumerate() {
-                        *v = from[j * b.col_stride];
+                if b.row_stride == 1 {
+                    // Each column of B is contiguous (a row of the stored
+                    // matrix, as for the swapped forward pass's Xᵀ): read
+                    // it in order, write it down the pack's column.
+                    for j in 0..w {
+                        let col = &b.data[(j0 + j) * b.col_stride..][..k];
+                        for (row, v) in pack[..NR * k].chunks_exact_mut(NR).zip(col) {
+                            row[j] = *v;
+                        }
+                    }
+                } else {
+                    for (kk, row) in pack[..NR * k].chunks_exact_mut(NR).enumerate() {
+                        let from = &b.data[kk * b.row_stride + j0 * b.col_stride..];
+                        for (j, v) in row[..w].iter_mut().enumerate() {
+                            *v = from[j * b.col_stride];
+                        }
                     }
                 }
                 (&pack[..NR * k], NR)
@@ -256,22 +268,33 @@ fn product(
                     k,
                 };
                 t.run(kernel, &mut tile);
-                for (r, sums) in tile.iter().enumerate().take(h) {
-                    let i = i0 + r;
-                    if transposed {
-                        for (j, v) in sums[..w].iter().enumerate() {
-                            let o = &mut c[(j0 + j) * ldc + i];
-                            *o = if acc { *o + v } else { *v };
-                        }
-                    } else {
-                        let dst = &mut c[i * ldc + j0..i * ldc + j0 + w];
+                if transposed {
+                    // Column j of the tile is row j0 + j of C, contiguous
+                    // from i0: one slice per column, the adds unchanged.
+                    for j in 0..w {
+                        let at = (j0 + j) * ldc + i0;
+                        let dst = &mut c[at..at + h];
                         if acc {
-                            for (o, v) in dst.iter_mut().zip(sums) {
-                                *o += v;
+                            for (o, sums) in dst.iter_mut().zip(&tile) {
+                                *o += sums[j];
                             }
                         } else {
-                            dst.copy_from_slice(&sums[..w]);
+                            for (o, sums) in dst.iter_mut().zip(&tile) {
+                                *o = sums[j];
+                            }
                         }
+                    }
+                    continue;
+                }
+                for (r, sums) in tile.iter().enumerate().take(h) {
+                    let i = i0 + r;
+                    let dst = &mut c[i * ldc + j0..i * ldc + j0 + w];
+                    if acc {
+                        for (o, v) in dst.iter_mut().zip(sums) {
+                            *o += v;
+                        }
+                    } else {
+                        dst.copy_from_slice(&sums[..w]);
                     }
                 }
             }
