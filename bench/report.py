@@ -280,6 +280,8 @@ def main():
 
     # 2b. inference
     inf_ns = criterion_median_ns(work, "inference/act_3x256_in32_chunk16x7", "inference")
+    layer_ns = criterion_median_ns(work, "inference/gemv_256x256_l2_resident", "inference")
+    layer_gib_s = 256 * 256 * 4 / layer_ns * 1e9 / 2**30
     ti = load_json(os.path.join(res, "torch_infer.json"))
     rows.append(
         (
@@ -295,13 +297,18 @@ def main():
     )
     notes.append(
         "**Inference.** Ours: `Policy::act` (space-policy/benches/inference.rs): standardise "
-        "the 32 features, the MLP's forward pass (one GEMV per layer, no allocation), "
+        "the 32 features, the MLP's forward pass (one GEMV per layer, no allocation; "
+        "with AVX-512 through weights packed in tiles of sixteen rows, `PackedMlp`, the "
+        "same bits), "
         "de-standardise the 112 outputs into 16 `Action`s; criterion median. PyTorch: the "
         "same network and the same standardisation around it, batch 1, "
         "`torch.set_num_threads(1)`, under `torch.no_grad()`, median of three 2 s windows "
         f"after 2000 warm-up calls; under `torch.inference_mode()` it takes "
         f"{ti['inference_mode_us_median']:.1f} µs. The 672 KiB of f32 weights are read once "
-        "per call, so the figure is set by the cache level they stream from."
+        "per call, so the figure is set by the cache level they stream from: one 256 → 256 "
+        f"layer whose 256 KiB stay in L2 (`inference/gemv_256x256_l2_resident`) took "
+        f"{layer_ns / 1e3:.2f} µs in this run ({layer_gib_s:.0f} GiB/s), at which rate the "
+        f"policy's weights alone take {672 * 1024 / (layer_gib_s * 2**30) * 1e6:.2f} µs."
     )
 
     # 3. MCAP

@@ -13,8 +13,8 @@
 //! build and six rows per pass were tried on 2026-12-24 and were no
 //! faster). Since 2026-12-25 a policy packs its weights in tiles of sixteen
 //! rows (`PackedMlp`), so that with AVX-512 each output is one lane of a
-//! register and the same sums need no reduction: `act` took 4.5 µs against
-//! 7.6 µs, the same bits (in 256-bit registers the tiles were slower than
+//! register and the same sums need no reduction: `act` took 4.5–6.6 µs
+//! against 7.6–8.9 µs (alternated), the same bits (in 256-bit registers the tiles were slower than
 //! the row-major kernel, so a CPU without AVX-512 keeps it).
 //!
 //! Two more cases bound it: `gemv_256x256_l2_resident` is one 256 → 256

@@ -19,7 +19,7 @@
 //! target: their labels include the push.
 //!
 //! The samples hold the full feature vector until the input layout is fitted
-//! ([`fit_normalizers`]); normalising then keeps only the network inputs.
+//! (`fit_normalizers`); normalising then keeps only the network inputs.
 
 use space_core::dataset::{Episode, SourceKind};
 use space_core::relabel::{actions_from_commands, actions_from_poses, chunk_at};

@@ -68,10 +68,12 @@
 //! All network arithmetic is `f32`. Training GEMMs run a hand-written
 //! kernel (AVX-512, AVX2/FMA or scalar, picked at run time) whose every sum
 //! runs in one fixed order, so the three builds give the same bits;
-//! single-observation inference uses a hand-written AVX2/FMA GEMV (scalar
-//! fallback elsewhere) that sums in another order, so
-//! [`MlpPolicy::predict`] agrees with the batched training forward pass to
-//! about 1e-6 relative, not bit for bit. Save/load is exact.
+//! single-observation inference uses a hand-written GEMV that sums in
+//! another order (with AVX-512 over weights packed in tiles of sixteen
+//! rows, [`mlp::PackedMlp`]; with AVX2/FMA over the row-major weights; the
+//! two give the same bits), so [`MlpPolicy::predict`] agrees with the
+//! batched training forward pass to about 1e-6 relative, not bit for bit.
+//! Save/load is exact.
 //!
 //! # Limitations
 //!
@@ -79,15 +81,18 @@
 //!   observation history; the feature layout is fixed ([`features`]; the
 //!   trainer leaves duplicated and constant features out of the network), and
 //!   anything scene-specific must come through the step's `task_obs`.
-//! - One MLP family (Linear → optional LayerNorm → ReLU/GELU(tanh)/tanh); no
-//!   dropout, no diffusion or transformer heads; GELU is the tanh
-//!   approximation.
+//! - One MLP family (Linear → optional LayerNorm → ReLU/GELU(tanh)/tanh,
+//!   optional dropout in training); no diffusion or transformer heads; GELU
+//!   is the tanh approximation.
 //! - The motion loss is masked MSE in normalised units with one action normaliser
 //!   shared by every chunk step and source (a command source and a delta
 //!   source of very different scales share its statistics).
 //! - Training data lives in memory (every sample's features and chunk).
-//! - Bit-identical results need the same thread count (shard count) and the
-//!   same CPU feature set (the GEMM kernels are chosen at run time).
+//! - Bit-identical training needs the same shard count, not the same thread
+//!   count; the GEMM and Adam give the same bits in every build, while the
+//!   input noise's `sin`, `cos` and `ln` come from the platform's libm.
+//!   Inference on a CPU without FMA multiplies and adds separately, so its
+//!   policies act on other bits there.
 //! - Resume needs the same sources (checked by a fingerprint of the
 //!   normalised samples) and keeps the original epoch count and schedule.
 //! - Temporal ensembling and re-planning are the executor's job

@@ -580,9 +580,9 @@ impl InferenceScratch {
 /// [`PackedMlp::forward_one`] gives [`Mlp::forward_one`]'s bits, and where
 /// the CPU has AVX-512F it computes sixteen output units per register
 /// instead of reducing each unit's sums across a register's lanes. On a
-/// 2-core AMD EPYC Zen 5, a 3 × 256 policy's `act` took 4.5 µs against
-/// 7.6 µs (`cargo bench -p space-policy --bench inference`, the two builds
-/// alternated, 2026-12-25). Without AVX-512 it runs [`Mlp::forward_one`].
+/// 2-core AMD EPYC Zen 5, a 3 × 256 policy's `act` took 4.5–6.6 µs
+/// against 7.6–8.9 µs (`cargo bench -p space-policy --bench inference`, the
+/// two builds alternated three times, 2026-12-25). Without AVX-512 it runs [`Mlp::forward_one`].
 /// The weights are held twice (the packed copy is as large as the network).
 ///
 /// ```

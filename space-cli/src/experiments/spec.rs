@@ -538,7 +538,7 @@ pub struct ClaimSpec {
     pub over: Over,
     /// Further conditions whose measurements explain the claim when it does
     /// not reproduce (the in-domain controls of a cross-robot claim); see
-    /// [`super::why`].
+    /// `super::why`.
     pub explained_by: &'static [&'static str],
 }
 

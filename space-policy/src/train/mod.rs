@@ -1,6 +1,6 @@
 //! The trainer: split, normalise, balanced co-training batches, masked MSE
 //! on the motion channels and binary cross-entropy on the gripper logit
-//! (or MSE on a regressed gripper, [`GripperHead`](crate::policy::GripperHead)),
+//! (or MSE on a regressed gripper, [`GripperHead`]),
 //! Adam/AdamW with warm-up + cosine decay and clipping, validation,
 //! checkpoints and resume.
 //!

@@ -4,7 +4,7 @@
 //!
 //! - **TCP frame.** On every embodiment the TCP frame has z out of the
 //!   fingers and, at the nominal start, x along the base's +x (forward),
-//!   y along −y: the rotation [`tool_down`](crate::arm::tool_down)
+//!   y along −y: the rotation [`tool_down`]
 //!   (roll π). The fingers close along the TCP's y axis.
 //! - **Start box.** Position uniform in
 //!   [`START_CENTER`] ± [`START_HALF_EXTENT`] (base frame, m), yaw about the
