@@ -60,6 +60,9 @@ pub struct TrainArgs {
     /// AdamW's weight decay on the linear layers' weights (finite, >= 0).
     #[arg(long, default_value_t = OptimizerConfig::default().weight_decay)]
     weight_decay: f64,
+    #[arg(long, default_value_t = OptimizerConfig::default().lr,
+          help = flags::help("AdamW's peak learning rate, reached after the warm-up, then cosine-decayed to 1e-5", &LR))]
+    lr: f64,
     #[arg(long, default_value_t = TrainConfig::default().obs_noise,
           help = flags::help("Std of the Gaussian noise added to the normalised network inputs of each training batch", &TrainConfig::OBS_NOISE))]
     obs_noise: f64,
@@ -193,6 +196,8 @@ pub(crate) const TRAINING_SEEDS: RangeSpec<usize> = RangeSpec::new(1, 100);
 
 /// Valid validation periods, epochs (`train --val-every`; 0 = off).
 pub(crate) const VAL_EVERY: RangeSpec<usize> = RangeSpec::new(0, 100_000);
+/// `--lr`: at least the schedule's floor (`OptimizerConfig::min_lr`).
+const LR: RangeSpec<f64> = RangeSpec::new(1e-5, 1.0);
 
 /// The loss and validation curves, inside `--out`.
 pub const CURVES_SVG: &str = "curves.svg";
@@ -211,6 +216,7 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("model.hidden", "--hidden"),
     ("model.hidden (layers)", "--hidden"),
     ("weight_decay", "--weight-decay"),
+    ("lr", "--lr"),
 ];
 
 /// The [`TrainConfig`] the flags give (not yet validated).
@@ -234,6 +240,7 @@ fn train_config(args: &TrainArgs) -> TrainConfig {
         },
         optimizer: OptimizerConfig {
             weight_decay: args.weight_decay,
+            lr: args.lr,
             ..OptimizerConfig::default()
         },
         action_scale: match args.action_scale {
@@ -248,6 +255,7 @@ fn train_config(args: &TrainArgs) -> TrainConfig {
 
 /// Run `space train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
+    flags::check("--lr", &LR, args.lr)?;
     let config = train_config(args);
     config
         .validate()
@@ -492,6 +500,8 @@ mod tests {
             "0.03",
             "--dropout",
             "0.1",
+            "--lr",
+            "3e-4",
         ]);
         let c = train_config(&net.train);
         assert_eq!(c.model.hidden, [512, 128]);
@@ -499,6 +509,7 @@ mod tests {
         assert_eq!(c.optimizer.weight_decay, 0.01);
         assert_eq!(c.shift_augment, 0.03);
         assert_eq!(c.dropout, 0.1);
-        assert_eq!(c.optimizer.lr, OptimizerConfig::default().lr);
+        assert_eq!(c.optimizer.lr, 3e-4);
+        assert_eq!(c.optimizer.min_lr, OptimizerConfig::default().min_lr);
     }
 }

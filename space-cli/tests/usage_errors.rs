@@ -11,7 +11,7 @@ use common::{space, stderr};
 const CASES: &[(&str, &str)] = &[
     // clap-level: unknown flags, missing values, bad numbers
     ("bogus", "unrecognized subcommand"),
-    ("train --lr 0.1", "--lr"),
+    ("train --learning-rate 0.1", "--learning-rate"),
     ("train --epochs", "--epochs"),
     ("train --epochs ten", "ten"),
     ("train --epochs -1", "-1"),
@@ -191,6 +191,7 @@ const VALUE_FLAGS: &[(&str, &str, &str)] = &[
     ("train", "--obs-noise", "[0, 1]"),
     ("train", "--shift-augment", "[0, 0.2]"),
     ("train", "--dropout", "[0, 0.9]"),
+    ("train", "--lr", "[0.00001, 1]"),
 ];
 
 #[test]
