@@ -55,14 +55,13 @@ enum Build {
 }
 
 impl Build {
+    /// The tiles where the training GEMM runs its AVX-512 build, else rows.
     fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx512f") {
-                return Self::Avx512;
-            }
+        match super::Kernel::detect() {
+            #[cfg(target_arch = "x86_64")]
+            super::Kernel::Avx512 => Self::Avx512,
+            _ => Self::Rows,
         }
-        Self::Rows
     }
 }
 
