@@ -582,8 +582,9 @@ impl InferenceScratch {
 /// instead of reducing each unit's sums across a register's lanes. On a
 /// 2-core AMD EPYC Zen 5, a 3 × 256 policy's `act` took 4.5–6.6 µs
 /// against 7.6–8.9 µs (`cargo bench -p space-policy --bench inference`, the
-/// two builds alternated three times, 2026-12-25). Without AVX-512 it runs [`Mlp::forward_one`].
-/// The weights are held twice (the packed copy is as large as the network).
+/// two builds alternated three times, 2026-12-25). Without AVX-512 it
+/// packs nothing and runs [`Mlp::forward_one`]; with it the weights are held
+/// twice (the packed copy is as large as the network).
 ///
 /// ```
 /// use space_policy::mlp::{InferenceScratch, PackedMlp};
@@ -608,19 +609,24 @@ impl InferenceScratch {
 #[derive(Clone, Debug)]
 pub struct PackedMlp {
     mlp: Mlp,
-    /// The hidden layers' weights, then the output layer's.
-    layers: Vec<PackedWeight>,
+    /// The hidden layers' weights, then the output layer's; `None` where
+    /// the CPU has no AVX-512F.
+    layers: Option<Vec<PackedWeight>>,
 }
 
 impl PackedMlp {
-    /// Packs `mlp`'s weights (a copy as large as the network).
+    /// Packs `mlp`'s weights (a copy as large as the network) where the
+    /// CPU has AVX-512F.
     pub fn new(mlp: Mlp) -> Self {
         let layers = mlp
             .hidden
             .iter()
             .map(|h| h.lin)
             .chain([mlp.out])
-            .map(|l| PackedWeight::new(&mlp.params[l.w..l.w + l.n_in * l.n_out], l.n_out, l.n_in))
+            .map(|l| {
+                let w = &mlp.params[l.w..l.w + l.n_in * l.n_out];
+                PackedWeight::for_this_cpu(w, l.n_out, l.n_in)
+            })
             .collect();
         Self { mlp, layers }
     }
@@ -638,9 +644,12 @@ impl PackedMlp {
         scratch: &mut InferenceScratch,
         out: &mut [f32],
     ) -> Result<()> {
+        let Some(layers) = &self.layers else {
+            return self.mlp.forward_one(x, scratch, out);
+        };
         self.mlp
             .forward_one_with(x, scratch, out, |i, l, p, input, y| {
-                let w = &self.layers[i];
+                let w = &layers[i];
                 debug_assert_eq!((w.rows(), w.cols()), (l.n_out, l.n_in));
                 w.gemv(input, &p[l.b..l.b + l.n_out], y)
             })

@@ -10,12 +10,13 @@
 //! become additions of whole registers. Every sum is the same operations in
 //! the same order as [`super::gemv_bias`]'s, so the result is the same bits.
 //!
-//! Only the AVX-512 build uses the tiles (on a CPU without AVX-512F
-//! [`super::gemv_bias`] runs on a row-major copy, see [`Build::Rows`]); the
-//! portable body over the tiles states the arithmetic, and the tests check
-//! the AVX-512 build against it.
+//! Only CPUs with AVX-512F get tiles ([`PackedWeight::for_this_cpu`] is
+//! `None` elsewhere, and the caller keeps [`super::gemv_bias`] on its
+//! row-major weight, see [`Build::detect`]); the portable body over the
+//! tiles states the arithmetic, and the tests check the AVX-512 build
+//! against it.
 
-use super::{gemv_bias, gemv_one_chain};
+use super::gemv_one_chain;
 
 /// Rows (output lanes) per tile.
 const T: usize = 16;
@@ -32,7 +33,12 @@ pub(crate) struct PackedWeight {
     n: usize,
     k: usize,
     build: Build,
-    layout: Layout,
+    /// The first `n4 = n / 4 · 4` rows, in tiles of `k` columns (rows past
+    /// `n4` zero).
+    n4: usize,
+    tiles: Vec<Lanes>,
+    /// The last `n mod 4` rows, row-major.
+    rest: Vec<f32>,
 }
 
 /// Which build of the tiled GEMV runs (detected once, at packing).
@@ -41,59 +47,39 @@ enum Build {
     /// Sixteen rows per 512-bit register.
     #[cfg(target_arch = "x86_64")]
     Avx512,
-    /// The row-major weight through [`super::gemv_bias`] (its AVX2/FMA
-    /// build, or its fallback without FMA). Tiles in 256-bit registers
-    /// were tried: on a Zen 5 running its AVX2 build, a 3 × 256 policy's
-    /// `act` took 10.0–11.0 µs in two layouts of the work (two halves in
-    /// two passes each, or four column passes serving both halves)
-    /// against 7.6 µs for the row-major kernel, which needs one broadcast
-    /// per 16 columns of a row instead of one per column.
-    Rows,
     /// The lane-by-lane body (the tests' reference).
     #[cfg(test)]
     Portable,
 }
 
 impl Build {
-    /// The tiles where the training GEMM runs its AVX-512 build, else rows.
-    fn detect() -> Self {
+    /// The tiles where the training GEMM runs its AVX-512 build, else none:
+    /// [`super::gemv_bias`]'s row-major kernel (its AVX2/FMA build, or its
+    /// fallback without FMA) stays. Tiles in 256-bit registers were tried:
+    /// on a Zen 5 running its AVX2 build, a 3 × 256 policy's `act` took
+    /// 10.0–11.0 µs in two layouts of the work (two halves in two passes
+    /// each, or four column passes serving both halves) against 7.6 µs for
+    /// the row-major kernel, which needs one broadcast per 16 columns of a
+    /// row instead of one per column.
+    fn detect() -> Option<Self> {
         match super::Kernel::detect() {
             #[cfg(target_arch = "x86_64")]
-            super::Kernel::Avx512 => Self::Avx512,
-            _ => Self::Rows,
+            super::Kernel::Avx512 => Some(Self::Avx512),
+            #[allow(unreachable_patterns)]
+            _ => None,
         }
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
-enum Layout {
-    /// The first `n4 = n / 4 · 4` rows in tiles (`k` columns each, rows
-    /// past `n4` zero), the last `n mod 4` rows row-major.
-    Tiles {
-        n4: usize,
-        tiles: Vec<Lanes>,
-        rest: Vec<f32>,
-    },
-    /// Row-major, as given (no AVX-512 on this CPU).
-    Rows(Vec<f32>),
-}
-
 impl PackedWeight {
-    /// Packs `w` (`n × k`, row-major) for the widest build this CPU runs.
-    pub(crate) fn new(w: &[f32], n: usize, k: usize) -> Self {
-        Self::with(w, n, k, Build::detect())
+    /// Packs `w` (`n × k`, row-major) in tiles where this CPU has AVX-512F;
+    /// `None` where it has not (the row-major kernel is faster there).
+    pub(crate) fn for_this_cpu(w: &[f32], n: usize, k: usize) -> Option<Self> {
+        Build::detect().map(|build| Self::with(w, n, k, build))
     }
 
     fn with(w: &[f32], n: usize, k: usize, build: Build) -> Self {
         assert_eq!(w.len(), n * k, "a weight of n × k values");
-        if build == Build::Rows {
-            return Self {
-                n,
-                k,
-                build,
-                layout: Layout::Rows(w.to_vec()),
-            };
-        }
         let n4 = n / 4 * 4;
         let count = n4.div_ceil(T);
         let mut tiles = vec![Lanes::default(); count * k];
@@ -111,11 +97,9 @@ impl PackedWeight {
             n,
             k,
             build,
-            layout: Layout::Tiles {
-                n4,
-                tiles,
-                rest: w[n4 * k..].to_vec(),
-            },
+            n4,
+            tiles,
+            rest: w[n4 * k..].to_vec(),
         }
     }
 
@@ -133,10 +117,7 @@ impl PackedWeight {
     /// weight. Never allocates.
     pub(crate) fn gemv(&self, x: &[f32], b: &[f32], y: &mut [f32]) {
         assert!(x.len() == self.k && y.len() == self.n && b.len() >= self.n);
-        let (n4, tiles, rest) = match &self.layout {
-            Layout::Rows(w) => return gemv_bias(w, x, &b[..self.n], y),
-            Layout::Tiles { n4, tiles, rest } => (*n4, tiles.as_slice(), rest),
-        };
+        let (n4, tiles) = (self.n4, self.tiles.as_slice());
         match self.build {
             // SAFETY: `Build::detect` found AVX-512F (the tests build it
             // only where the CPU has it), and the tiles hold
@@ -145,9 +126,8 @@ impl PackedWeight {
             Build::Avx512 => unsafe { tiles_avx512(tiles, n4, x, b, y) },
             #[cfg(test)]
             Build::Portable => tiles_portable(tiles, n4, x, b, y),
-            Build::Rows => unreachable!("a row-major layout"),
         }
-        gemv_one_chain(rest, x, &b[n4..self.n], &mut y[n4..]);
+        gemv_one_chain(&self.rest, x, &b[n4..self.n], &mut y[n4..]);
     }
 }
 
@@ -268,8 +248,7 @@ mod tests {
     /// Every build of the tiles gives the fused row-major body's bits (what
     /// `gemv_bias` runs wherever FMA exists), for row counts with and
     /// without partial tiles, half tiles and a rest, and column counts with
-    /// and without 16- and 8-column tails; the row-major layout gives
-    /// `gemv_bias`'s.
+    /// and without 16- and 8-column tails.
     #[test]
     fn packed_gemv_is_gemv_bias_bit_for_bit() {
         for n in [1, 3, 4, 5, 8, 12, 13, 16, 17, 20, 28, 112, 256] {
@@ -285,12 +264,6 @@ mod tests {
                     packed.gemv(&x, &b, &mut y);
                     assert_eq!(bits(&y), bits(&want), "{build:?} n {n} k {k}");
                 }
-                let rows = PackedWeight::with(&w, n, k, Build::Rows);
-                let mut y = vec![0.0; n];
-                rows.gemv(&x, &b, &mut y);
-                let mut direct = vec![0.0; n];
-                gemv_bias(&w, &x, &b, &mut direct);
-                assert_eq!(bits(&y), bits(&direct), "rows n {n} k {k}");
             }
         }
     }
@@ -299,13 +272,13 @@ mod tests {
     fn packed_gemv_writes_only_its_rows() {
         let (n, k) = (20, 9);
         let w = data(n * k, 1);
-        let packed = PackedWeight::new(&w, n, k);
+        let packed = PackedWeight::with(&w, n, k, Build::Portable);
         assert_eq!((packed.rows(), packed.cols()), (n, k));
         let (x, b) = (data(k, 2), data(n + 3, 3));
         let mut y = vec![0.0; n];
         packed.gemv(&x, &b, &mut y);
         let mut want = vec![0.0; n];
-        gemv_bias(&w, &x, &b[..n], &mut want);
+        super::super::gemv_fused(&w, &x, &b[..n], &mut want);
         assert_eq!(bits(&y), bits(&want));
     }
 }

@@ -341,3 +341,28 @@ fn tensor_names_follow_torch_sequential() {
     );
     assert_eq!(mlp.forward_macs(), 35 + 42 + 24);
 }
+
+/// Packed or not (a CPU without AVX-512F packs nothing), `PackedMlp` gives
+/// `Mlp::forward_one`'s bits, layer norm and both activations included, and
+/// the same shape errors.
+#[test]
+fn packed_mlp_is_forward_one_with_and_without_tiles() {
+    let x = [0.3, -0.7, 0.1, 0.9, -0.2];
+    for (act, ln) in [(Activation::Relu, false), (Activation::Tanh, true)] {
+        let mlp = Mlp::new(cfg(act, ln), 3).unwrap();
+        let mut scratch = InferenceScratch::for_mlp(&mlp);
+        let mut want = [0.0; 4];
+        mlp.forward_one(&x, &mut scratch, &mut want).unwrap();
+        let detected = PackedMlp::new(mlp.clone());
+        let unpacked = PackedMlp {
+            mlp: mlp.clone(),
+            layers: None,
+        };
+        for packed in [&detected, &unpacked] {
+            let mut got = [f32::NAN; 4];
+            packed.forward_one(&x, &mut scratch, &mut got).unwrap();
+            assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits));
+            assert!(packed.forward_one(&x[..4], &mut scratch, &mut got).is_err());
+        }
+    }
+}
