@@ -34,6 +34,15 @@ pub struct TrainArgs {
          the training samples; else range {}, a budget that does not grow with the dataset)",
         TrainConfig::STEPS_PER_EPOCH))]
     steps_per_epoch: usize,
+    #[arg(long, default_value_t = TrainConfig::default().horizon,
+          help = flags::help("Chunk length H: actions per network output (`space eval` runs the \
+                              first 4 of each chunk, then re-plans)", &TrainConfig::HORIZON))]
+    horizon: usize,
+    #[arg(long, default_value_t = TrainConfig::default().val_fraction,
+          help = flags::help("Share of each source's episodes held out for the validation loss and \
+                              the held-out 1 − R² (at least one episode where the share is positive); \
+                              0: train on every episode", &TrainConfig::VAL_FRACTION))]
+    val_fraction: f64,
     #[arg(long, default_value_t = TrainConfig::default().batch_size,
           help = flags::help("Batch size", &TrainConfig::BATCH_SIZE))]
     batch: usize,
@@ -217,12 +226,16 @@ const TRAIN_FLAGS: &[(&str, &str)] = &[
     ("model.hidden (layers)", "--hidden"),
     ("weight_decay", "--weight-decay"),
     ("lr", "--lr"),
+    ("horizon", "--horizon"),
+    ("val_fraction", "--val-fraction"),
 ];
 
 /// The [`TrainConfig`] the flags give (not yet validated).
 fn train_config(args: &TrainArgs) -> TrainConfig {
     TrainConfig {
         epochs: args.epochs,
+        horizon: args.horizon,
+        val_fraction: args.val_fraction,
         batch_size: args.batch,
         seed: args.seed,
         threads: args
@@ -502,6 +515,10 @@ mod tests {
             "0.1",
             "--lr",
             "3e-4",
+            "--horizon",
+            "8",
+            "--val-fraction",
+            "0",
         ]);
         let c = train_config(&net.train);
         assert_eq!(c.model.hidden, [512, 128]);
@@ -510,6 +527,8 @@ mod tests {
         assert_eq!(c.shift_augment, 0.03);
         assert_eq!(c.dropout, 0.1);
         assert_eq!(c.optimizer.lr, 3e-4);
+        assert_eq!(c.horizon, 8);
+        assert_eq!(c.val_fraction, 0.0);
         assert_eq!(c.optimizer.min_lr, OptimizerConfig::default().min_lr);
     }
 }

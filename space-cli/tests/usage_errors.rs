@@ -157,6 +157,7 @@ const SIZE_FLAGS: &[(&str, &str, Option<&str>)] = &[
     ("record", "--fleet", Some("[1, 1000]")),
     ("record", "--threads", Some("[1, 256]")),
     ("train", "--epochs", Some("[1, 100000]")),
+    ("train", "--horizon", Some("[1, 128]")),
     ("train", "--batch", Some("[1, 16384]")),
     ("train", "--steps-per-epoch", Some("[1, 100000]")),
     ("train", "--threads", Some("[1, 256]")),
@@ -192,6 +193,7 @@ const VALUE_FLAGS: &[(&str, &str, &str)] = &[
     ("train", "--shift-augment", "[0, 0.2]"),
     ("train", "--dropout", "[0, 0.9]"),
     ("train", "--lr", "[0.00001, 1]"),
+    ("train", "--val-fraction", "[0, 1)"),
 ];
 
 #[test]
