@@ -14,7 +14,7 @@ use serde::Serialize;
 use space_core::dataset::read_episodes;
 use space_core::range::WORKER_THREADS;
 use space_core::{ActionTarget, RangeSpec};
-use space_policy::{ModelConfig, OptimizerConfig, Source, TrainConfig, Trainer};
+use space_policy::{Activation, ModelConfig, OptimizerConfig, Source, TrainConfig, Trainer};
 use std::path::PathBuf;
 
 /// Options of `space train`.
@@ -66,6 +66,9 @@ pub struct TrainArgs {
     /// LayerNorm in every hidden layer.
     #[arg(long)]
     layer_norm: bool,
+    /// The hidden layers' nonlinearity.
+    #[arg(long, default_value = "relu")]
+    activation: ActivationArg,
     /// AdamW's weight decay on the linear layers' weights (finite, >= 0).
     #[arg(long, default_value_t = OptimizerConfig::default().weight_decay)]
     weight_decay: f64,
@@ -129,6 +132,18 @@ const DEFAULT_LEVER_ARM: f64 = match space_policy::ActionScale::DEFAULT {
     space_policy::ActionScale::Physical { lever_arm } => lever_arm,
     space_policy::ActionScale::PerChannel => 1.0,
 };
+
+/// `--activation` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+enum ActivationArg {
+    /// `max(x, 0)` (the default).
+    Relu,
+    /// GELU, tanh approximation (PyTorch's `GELU(approximate="tanh")`).
+    Gelu,
+    /// `tanh(x)`.
+    Tanh,
+}
 
 /// `--action-scale` values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -249,7 +264,11 @@ fn train_config(args: &TrainArgs) -> TrainConfig {
         model: ModelConfig {
             hidden: args.hidden.clone(),
             layer_norm: args.layer_norm,
-            ..ModelConfig::default()
+            activation: match args.activation {
+                ActivationArg::Relu => Activation::Relu,
+                ActivationArg::Gelu => Activation::Gelu,
+                ActivationArg::Tanh => Activation::Tanh,
+            },
         },
         optimizer: OptimizerConfig {
             weight_decay: args.weight_decay,
@@ -519,6 +538,8 @@ mod tests {
             "8",
             "--val-fraction",
             "0",
+            "--activation",
+            "gelu",
         ]);
         let c = train_config(&net.train);
         assert_eq!(c.model.hidden, [512, 128]);
@@ -529,6 +550,7 @@ mod tests {
         assert_eq!(c.optimizer.lr, 3e-4);
         assert_eq!(c.horizon, 8);
         assert_eq!(c.val_fraction, 0.0);
+        assert_eq!(c.model.activation, Activation::Gelu);
         assert_eq!(c.optimizer.min_lr, OptimizerConfig::default().min_lr);
     }
 }
