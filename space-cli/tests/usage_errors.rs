@@ -290,7 +290,16 @@ fn help_lists_the_values_of_every_enumerated_flag() {
         ),
         (
             "train",
-            &["[1, 16384]", "[1, 100000]", "[1, 256]", "[0, 100000]"],
+            &[
+                "[1, 16384]",
+                "[1, 100000]",
+                "[1, 256]",
+                "[0, 100000]",
+                "[1, 128]", // --horizon
+                "gelu",
+                "tanh",        // --activation
+                "per-channel", // --action-scale
+            ],
         ),
         ("demo", &["(0, 2]", "[1, 1000]"]),
         (
