@@ -140,11 +140,16 @@ log "Python mcap anchor on the same files (~2 min)"
     >"$WORK/results/mcap_python.json" 2>"$WORK/logs/mcap_python.log"
 
 # --- 4. adapter update ------------------------------------------------------
+# Three rounds: at tens of nanoseconds this machine's noise moves one run's
+# ratio to the bare arithmetic by a third; the report takes the median round.
 wait_quiet adapter
-log "core_math adapter group (criterion, ~40 s)"
-mark adapter
-cargo bench -p space-core --bench core_math -- adapter >"$WORK/logs/adapter.log" 2>&1
-keep_criterion adapter
+for round in 1 2 3; do
+    log "adapter round $round: core_math adapter group (criterion, ~40 s)"
+    mark "adapter_$round"
+    cargo bench -p space-core --bench core_math -- adapter >"$WORK/logs/adapter_$round.log" 2>&1
+    mkdir -p "$WORK/criterion/adapter-$round"
+    cp -rp "$CRIT/adapter" "$WORK/criterion/adapter-$round/"
+done
 log "numpy LMS anchor"
 "$PY" bench/numpy_lms.py >"$WORK/results/numpy_lms.json" 2>"$WORK/logs/numpy_lms.log"
 

@@ -378,16 +378,40 @@ def main():
         + f" (`{MCAP_CRIT_CMD}`)."
     )
 
-    # 4. adapter
-    lms_ns = criterion_median_ns(work, "adapter/command_plus_observe_lms", "adapter")
-    bare_ns = criterion_median_ns(work, "adapter/bare_lms_math_baseline", "adapter")
-    nlms_ns = criterion_median_ns(work, "adapter/command_plus_observe_nlms", "adapter")
-    rls_ns = criterion_median_ns(work, "adapter/command_plus_observe_rls", "adapter")
+    # 4. adapter: three rounds, the round of the median ratio to the bare math reported
+    adapter_rounds = sorted(
+        int(d.split("-")[1])
+        for d in os.listdir(os.path.join(work, "criterion"))
+        if re.fullmatch(r"adapter-\d+", d)
+    )
+    if not adapter_rounds:
+        die("no adapter rounds in this run's criterion results")
+    per_adapter = []
+    for r in adapter_rounds:
+        def ns(case, r=r):
+            return criterion_median_ns(work, f"adapter-{r}/adapter/{case}", f"adapter_{r}")
+        per_adapter.append(
+            {
+                "round": r,
+                "lms": ns("command_plus_observe_lms"),
+                "bare": ns("bare_lms_math_baseline"),
+                "nlms": ns("command_plus_observe_nlms"),
+                "rls": ns("command_plus_observe_rls"),
+            }
+        )
+    for a in per_adapter:
+        a["ratio"] = a["lms"] / a["bare"]
+    mid = sorted(per_adapter, key=lambda a: a["ratio"])[len(per_adapter) // 2]
+    lms_ns, bare_ns, nlms_ns, rls_ns = mid["lms"], mid["bare"], mid["nlms"], mid["rls"]
+    adapter_per_round = "; ".join(
+        f"round {a['round']}: {a['lms']:.1f} / {a['bare']:.1f} ns = {a['ratio']:.2f}×"
+        for a in per_adapter
+    )
     npl = load_json(os.path.join(res, "numpy_lms.json"))
     rows.append(
         (
             "Action adapter, one 6×6 LMS command + observe: ns per update (lower is better)",
-            f"{lms_ns:.1f} ns (bare LMS math {bare_ns:.1f} ns)",
+            f"{lms_ns:.1f} ns (bare LMS math {bare_ns:.1f} ns: {lms_ns / bare_ns:.2f}×)",
             f"{npl['ns_per_update_median']:.0f} ns (numpy {npl['numpy_version']}, bare math)",
             f"{lms_ns / npl['ns_per_update_median']:.4f} "
             f"(ours {npl['ns_per_update_median'] / lms_ns:.0f}× faster)",
@@ -398,7 +422,9 @@ def main():
         "**Adapter.** Ours: `ActionAdapter::command` + `observe` with `UpdateRule::Lms` "
         "(clipping, checks and bookkeeping included), criterion median; the bare arithmetic "
         "(two 6×6 mat-vecs and a rank-1 update, `adapter/bare_lms_math_baseline`) in "
-        f"parentheses; NLMS {nlms_ns:.1f} ns, RLS {rls_ns:.1f} ns in the same run. numpy: "
+        f"parentheses; NLMS {nlms_ns:.1f} ns, RLS {rls_ns:.1f} ns in the same round. "
+        f"{len(per_adapter)} rounds of the criterion group, the round with the median ratio "
+        f"to the bare arithmetic shown ({adapter_per_round}). numpy: "
         "the bare arithmetic only (`W @ t + b`, `W @ o + b - u`, `W -= mu * outer(e, o)`, "
         "`b -= mu * e`), one update per Python iteration as a control loop runs it, float64, "
         "median of 5 runs of 50 000 updates: a scale reference, not a like-for-like "
