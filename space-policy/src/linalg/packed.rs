@@ -33,9 +33,8 @@ pub(crate) struct PackedWeight {
     n: usize,
     k: usize,
     build: Build,
-    /// The first `n4 = n / 4 · 4` rows, in tiles of `k` columns (rows past
-    /// `n4` zero).
-    n4: usize,
+    /// The first `n / 4 · 4` rows, in tiles of `k` columns (rows past them
+    /// zero).
     tiles: Vec<Lanes>,
     /// The last `n mod 4` rows, row-major.
     rest: Vec<f32>,
@@ -65,7 +64,6 @@ impl Build {
         match super::Kernel::detect() {
             #[cfg(target_arch = "x86_64")]
             super::Kernel::Avx512 => Some(Self::Avx512),
-            #[allow(unreachable_patterns)]
             _ => None,
         }
     }
@@ -97,7 +95,6 @@ impl PackedWeight {
             n,
             k,
             build,
-            n4,
             tiles,
             rest: w[n4 * k..].to_vec(),
         }
@@ -117,7 +114,7 @@ impl PackedWeight {
     /// weight. Never allocates.
     pub(crate) fn gemv(&self, x: &[f32], b: &[f32], y: &mut [f32]) {
         assert!(x.len() == self.k && y.len() == self.n && b.len() >= self.n);
-        let (n4, tiles) = (self.n4, self.tiles.as_slice());
+        let (n4, tiles) = (self.n / 4 * 4, self.tiles.as_slice());
         match self.build {
             // SAFETY: `Build::detect` found AVX-512F (the tests build it
             // only where the CPU has it), and the tiles hold
